@@ -1,0 +1,3 @@
+from printprep.cli import main
+
+main()

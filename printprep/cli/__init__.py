@@ -1,0 +1,49 @@
+"""The Typer app; one module per command. The only package that prints or exits."""
+
+from __future__ import annotations
+
+import signal
+from typing import Annotated
+
+import typer
+
+from printprep import __version__, library_versions
+
+app = typer.Typer(
+    name="printprep",
+    help="From a 3D scan to a part that prints: mesh, repair, validate, export, report.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version(value: bool) -> None:
+    if value:
+        versions = library_versions()
+        typer.echo(f"printprep {__version__}")
+        for name, ver in versions.items():
+            if name != "printprep":
+                typer.echo(f"  {name} {ver}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show versions and exit.")
+    ] = False,
+) -> None:
+    """printprep: print preparation from point clouds and meshes."""
+
+
+from printprep.cli import commands  # noqa: E402,F401  (registers the commands)
+
+
+def _sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main() -> None:
+    signal.signal(signal.SIGTERM, _sigterm)
+    app()

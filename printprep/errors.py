@@ -1,0 +1,45 @@
+"""One exception tree for printprep; each class carries the CLI exit code it maps to.
+
+Library code raises these and never prints or exits; ``printprep.cli`` turns them
+into one line on stderr and ``typer.Exit(exit_code)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["PrintprepError", "InputError", "NotPrintable", "BackendError", "Cancelled"]
+
+
+class PrintprepError(Exception):
+    """Root of every error printprep raises on purpose."""
+
+    exit_code = 1
+
+
+class InputError(PrintprepError):
+    """An unreadable file, a cloud that cannot be meshed, a bad option value or profile."""
+
+    exit_code = 4
+
+
+class NotPrintable(PrintprepError):
+    """The part is not printable (or does not fit); carries the findings that failed."""
+
+    exit_code = 3
+
+    def __init__(self, message: str, *, details: Any = None) -> None:
+        super().__init__(message)
+        self.details = details
+
+
+class BackendError(PrintprepError):
+    """A geometry library (PyMeshLab, Manifold, Qhull) failed or crashed."""
+
+    exit_code = 5
+
+
+class Cancelled(PrintprepError):
+    """The user interrupted the work (Ctrl-C or SIGTERM)."""
+
+    exit_code = 130

@@ -1,0 +1,20 @@
+"""File formats: point clouds in, meshes in and out, every write atomic."""
+
+from printprep.io.atomic import atomic_output, check_output_path
+from printprep.io.clouds import CLOUD_EXTENSIONS, Cloud, read_cloud
+from printprep.io.inputs import INPUT_EXTENSIONS, read_input
+from printprep.io.meshes import MESH_EXTENSIONS, WRITE_FORMATS, read_mesh, write_mesh
+
+__all__ = [
+    "CLOUD_EXTENSIONS",
+    "INPUT_EXTENSIONS",
+    "MESH_EXTENSIONS",
+    "WRITE_FORMATS",
+    "Cloud",
+    "atomic_output",
+    "check_output_path",
+    "read_cloud",
+    "read_input",
+    "read_mesh",
+    "write_mesh",
+]

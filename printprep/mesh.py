@@ -1,0 +1,142 @@
+"""The one mesh type, and its conversions to the geometry libraries.
+
+``Mesh`` is plain data: ``vertices (n, 3) float64`` in millimetres once inside
+printprep, ``faces (m, 3) int64`` indexing them. Conversions to trimesh,
+manifold3d and PyMeshLab live here so that no other module needs to know their
+array conventions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from printprep.errors import InputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import manifold3d
+    import pymeshlab
+    import trimesh
+
+__all__ = ["Mesh", "signed_volume", "face_areas", "face_normals"]
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+    name : str
+        Object name (written into 3MF and ASCII STL ``solid`` lines).
+    warnings : list of str
+        What a reader had to work around (trailing bytes, skipped lines, ...).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = "part"
+    warnings: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64).reshape(-1, 3)
+        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(self.vertices)):
+            raise InputError(
+                f"mesh {self.name!r} has face indices outside 0..{len(self.vertices) - 1}"
+            )
+
+    # -- plain geometry -------------------------------------------------
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) min and max corner of the referenced vertices."""
+        used = self.vertices[np.unique(self.faces)] if len(self.faces) else self.vertices
+        if len(used) == 0:
+            return np.zeros((2, 3))
+        return np.array([used.min(axis=0), used.max(axis=0)])
+
+    @property
+    def extents(self) -> np.ndarray:
+        b = self.bounds
+        return b[1] - b[0]
+
+    @property
+    def diagonal(self) -> float:
+        return float(np.linalg.norm(self.extents))
+
+    @property
+    def volume(self) -> float:
+        """Signed volume (positive for an outward-oriented closed mesh)."""
+        return signed_volume(self.vertices, self.faces)
+
+    @property
+    def area(self) -> float:
+        return float(face_areas(self.vertices, self.faces).sum())
+
+    def copy(self) -> Mesh:
+        return Mesh(self.vertices.copy(), self.faces.copy(), self.name, list(self.warnings))
+
+    def transformed(self, matrix: np.ndarray) -> Mesh:
+        """A copy with a (4, 4) affine transform applied to the vertices."""
+        v = self.vertices @ matrix[:3, :3].T + matrix[:3, 3]
+        faces = self.faces if np.linalg.det(matrix[:3, :3]) > 0 else self.faces[:, ::-1]
+        return Mesh(v, faces.copy(), self.name, list(self.warnings))
+
+    # -- conversions ------------------------------------------------------
+    def to_trimesh(self) -> trimesh.Trimesh:
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False, validate=False)
+
+    @classmethod
+    def from_trimesh(cls, tm: Any, name: str = "part") -> Mesh:
+        return cls(np.asarray(tm.vertices), np.asarray(tm.faces), name)
+
+    def to_manifold(self) -> manifold3d.Manifold:
+        """A manifold3d.Manifold; read ``.status()`` before trusting it."""
+        import manifold3d
+
+        mesh = manifold3d.Mesh(
+            vert_properties=np.ascontiguousarray(self.vertices, dtype=np.float32),
+            tri_verts=np.ascontiguousarray(self.faces, dtype=np.uint32),
+        )
+        return manifold3d.Manifold(mesh)
+
+    @classmethod
+    def from_manifold(cls, m: Any, name: str = "part") -> Mesh:
+        out = m.to_mesh()
+        return cls(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), name)
+
+    def to_meshset(self) -> pymeshlab.MeshSet:
+        import pymeshlab
+
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=self.vertices, face_matrix=self.faces.astype(np.int32)))
+        return ms
+
+    @classmethod
+    def from_meshset(cls, ms: Any, name: str = "part") -> Mesh:
+        m = ms.current_mesh()
+        return cls(m.vertex_matrix(), m.face_matrix(), name)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m, 3) unnormalised right-hand-rule normals (length = 2 x area)."""
+    tri = vertices[faces]
+    return np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+
+
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    return 0.5 * np.linalg.norm(face_normals(vertices, faces), axis=1)
+
+
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Divergence-theorem volume, computed about the centroid to limit round-off."""
+    if len(faces) == 0:
+        return 0.0
+    tri = vertices[faces] - vertices[faces].reshape(-1, 3).mean(axis=0)
+    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
