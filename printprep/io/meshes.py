@@ -49,6 +49,8 @@ def read_mesh(path: Path | str) -> tuple[Mesh, str]:
         raise InputError(f"{path}: the file holds no faces")
     if not np.isfinite(mesh.vertices).all():
         raise InputError(f"{path}: vertex coordinates are NaN or infinite")
+    if ext != ".stl":  # STL corners are welded while reading
+        mesh = weld(mesh)
     mesh.name = mesh.name or path.stem
     kind = detect_stl(path)[0] if ext == ".stl" else fmt.name
     return mesh, kind
@@ -148,21 +150,32 @@ def _read_stl_ascii(path: Path) -> Mesh:
     return mesh
 
 
-def _mesh_from_corners(corners: np.ndarray, name: str) -> Mesh:
-    """Weld the unshared corners of an STL (stored normals are ignored).
+def weld(mesh: Mesh) -> Mesh:
+    """Vertices at the same position merged (as STL welding; OBJ splits them at UV seams)."""
+    points, inverse = _weld_points(mesh.vertices)
+    return Mesh(points, inverse[mesh.faces], mesh.name, list(mesh.warnings))
 
-    Corners are welded on a grid of 1e-10 of the part's size, so that round-off
-    residues such as 1e-17 against 0.0 (common in CAD exports) count as the same
-    point while float32-distinct points stay apart.
+
+def _weld_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unique points, index of each input point), welded on a grid of 1e-10 of the part's size.
+
+    Round-off residues such as 1e-17 against 0.0 (common in CAD exports) count as
+    the same point while float32-distinct points stay apart.
     """
-    finite = np.isfinite(corners).all(axis=1)
-    span = np.ptp(corners[finite], axis=0).max() if finite.any() else 1.0
+    finite = np.isfinite(points).all(axis=1)
+    span = np.ptp(points[finite], axis=0).max() if finite.any() else 1.0
     quantum = max(float(span), 1e-300) * 1e-10
     with np.errstate(over="ignore", invalid="ignore"):
-        keys = np.where(np.isfinite(corners), np.round(corners / quantum), corners) + 0.0
+        keys = np.where(np.isfinite(points), np.round(points / quantum), points) + 0.0
     rows = np.ascontiguousarray(keys).view(np.dtype((np.void, 24))).ravel()
     _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
-    return Mesh(corners[first], inverse.reshape(-1, 3), name)
+    return points[first], inverse.ravel()
+
+
+def _mesh_from_corners(corners: np.ndarray, name: str) -> Mesh:
+    """An STL's unshared corners (three per facet) welded into a mesh; stored normals are ignored."""
+    points, inverse = _weld_points(corners)
+    return Mesh(points, inverse.reshape(-1, 3), name)
 
 
 def _write_stl_binary(mesh: Mesh, path: Path) -> None:

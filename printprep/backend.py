@@ -1,0 +1,154 @@
+"""Every PyMeshLab call lives here, each run in a forked child process.
+
+PyMeshLab filters can take the whole process down on unexpected input (its alpha
+wrap segfaults on a mesh with no faces). A child that dies becomes a BackendError
+naming the step, so the CLI survives, reports it and exits 5; inputs are checked
+before any native call. Filter names are kept in this one module because PyMeshLab
+renamed them in bulk once (the project pins its version in pyproject.toml).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import pickle
+import signal
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from printprep.errors import BackendError, InputError
+from printprep.mesh import Mesh
+
+__all__ = ["isolated", "topology", "self_intersecting_faces", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT"]
+
+COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
+
+
+def _guard(mesh: Mesh, step: str) -> None:
+    if len(mesh.faces) == 0:
+        raise InputError(f"{step}: the mesh has no faces")
+    if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max() > COORDINATE_LIMIT:
+        raise InputError(
+            f"{step}: coordinates reach {np.abs(mesh.vertices).max():.3g}, beyond what geometry libraries handle "
+            f"safely (|x| <= {COORDINATE_LIMIT:g}); check the file's units"
+        )
+
+
+def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    try:
+        result = ("ok", func(*args))
+    except BaseException as exc:  # report everything to the parent
+        result = ("error", f"{type(exc).__name__}: {exc}", traceback.format_exc())
+    try:
+        conn.send_bytes(pickle.dumps(result))
+    finally:
+        conn.close()
+        os._exit(0)
+
+
+def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
+    """Run ``func(*args)`` in a forked child; a crash or an exception is a BackendError."""
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, func, args), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        data = parent.recv_bytes()
+    except EOFError:
+        data = None
+    except KeyboardInterrupt:
+        proc.kill()
+        proc.join()
+        raise
+    finally:
+        parent.close()
+    proc.join()
+    if data is None:
+        code = proc.exitcode
+        how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+        raise BackendError(f"{step} crashed inside PyMeshLab ({how}); the input files are untouched")
+    result = pickle.loads(data)
+    if result[0] != "ok":
+        raise BackendError(f"{step} failed in PyMeshLab: {result[1]}")
+    return result[1]
+
+
+# -- the calls (each runs in the child) ---------------------------------------
+def _topology(v: np.ndarray, f: np.ndarray) -> dict[str, Any]:
+    ms = Mesh(v, f).to_meshset()
+    topo = dict(ms.get_topological_measures())
+    ms.compute_selection_by_non_manifold_per_vertex()
+    topo["selected_non_manifold_vertices"] = int(ms.current_mesh().selected_vertex_number())
+    return topo
+
+
+def _self_intersections(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    ms = Mesh(v, f).to_meshset()
+    ms.compute_selection_by_self_intersections_per_face()
+    return np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
+
+
+def topology(mesh: Mesh) -> dict[str, Any]:
+    """PyMeshLab's topological measures (non-manifold vertices, holes, genus, ...)."""
+    _guard(mesh, "topology")
+    return isolated("topology", _topology, mesh.vertices, mesh.faces)
+
+
+def self_intersecting_faces(mesh: Mesh) -> np.ndarray:
+    """(m,) bool: faces that intersect another face (PyMeshLab's per-face selection)."""
+    _guard(mesh, "self-intersection test")
+    return isolated("self-intersection test", _self_intersections, mesh.vertices, mesh.faces)
+
+
+def _repair(v: np.ndarray, f: np.ndarray, steps: list[tuple[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray]:
+    import pymeshlab
+
+    ms = Mesh(v, f).to_meshset()
+    for name, params in steps:
+        params = {
+            k: (pymeshlab.PureValue(val[1]) if isinstance(val, tuple) and val[0] == "abs" else val) for k, val in params.items()
+        }
+        getattr(ms, name)(**params)
+    m = ms.current_mesh()
+    return m.vertex_matrix(), m.face_matrix()
+
+
+def pymeshlab_repair(mesh: Mesh, steps: list[tuple[str, dict[str, Any]]], step: str) -> Mesh:
+    """Apply PyMeshLab filters in order; lengths given as ("abs", value) are absolute."""
+    _guard(mesh, step)
+    v, f = isolated(step, _repair, mesh.vertices, mesh.faces, steps)
+    return Mesh(v, f, mesh.name)
+
+
+FILTERS = {
+    "merge_close": "meshing_merge_close_vertices",
+    "remove_duplicate_faces": "meshing_remove_duplicate_faces",
+    "remove_duplicate_vertices": "meshing_remove_duplicate_vertices",
+    "remove_null_faces": "meshing_remove_null_faces",
+    "remove_unreferenced": "meshing_remove_unreferenced_vertices",
+    "repair_nm_edges": "meshing_repair_non_manifold_edges",
+    "repair_nm_vertices": "meshing_repair_non_manifold_vertices",
+    "close_holes": "meshing_close_holes",
+    "orient": "meshing_re_orient_faces_coherently",
+    "alpha_wrap": "generate_alpha_wrap",
+}
+
+
+def _wrap(v: np.ndarray, f: np.ndarray, alpha: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    import pymeshlab
+
+    ms = Mesh(v, f).to_meshset()
+    ms.generate_alpha_wrap(alpha=pymeshlab.PureValue(alpha), offset=pymeshlab.PureValue(offset))
+    m = ms.current_mesh()
+    return m.vertex_matrix(), m.face_matrix()
+
+
+def alpha_wrap(mesh: Mesh, *, alpha: float, offset: float) -> Mesh:
+    """CGAL's alpha wrap through PyMeshLab: watertight by construction (absolute lengths)."""
+    _guard(mesh, "alpha wrap")
+    v, f = isolated("alpha wrap", _wrap, mesh.vertices, mesh.faces, alpha, offset)
+    return Mesh(v, f, mesh.name)

@@ -1,0 +1,277 @@
+"""The mesh construction algorithm (MCA): a point cloud in, a triangulated surface out.
+
+``mesh_cloud`` runs the paper's steps (planarity, Delaunay, circumradii, spectrum,
+keep simplices with radius <= alpha, drop shared facets) and, for the solid rules,
+carves from outside and resolves singular edges and vertices so that the surface
+is a closed, outward-oriented 2-manifold by construction.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from printprep.errors import InputError
+from printprep.mca import solid as S
+from printprep.mca.alpha import (
+    Spectrum,
+    auto_alpha,
+    critical_all_points,
+    critical_one_region,
+    parse_alpha,
+    spectrum,
+)
+from printprep.mca.delaunay import median_spacing, plane_frame, triangulate
+from printprep.mca.planar import extrude, sheet_faces
+from printprep.mesh import Mesh
+
+__all__ = ["MCAResult", "mesh_cloud", "prepare_points", "PLANAR_TOLERANCE", "REGION_SHARE"]
+
+PLANAR_TOLERANCE = 1e-4  # thickness / bounding-box diagonal below which a cloud is planar
+REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
+MIN_POINTS = 4
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class MCAResult:
+    """What ``mesh_cloud`` built and how.
+
+    ``mesh`` is in the cloud's units. ``closed`` says whether the surface is a
+    closed 2-manifold (always true for the solid rules with a 3D cloud, or a plate).
+    """
+
+    mesh: Mesh
+    rule: str
+    alpha: float
+    solid_rule: bool
+    planar: bool
+    spectrum: dict[str, float]
+    n_points: int
+    n_simplices: int
+    n_flat: int
+    spacing: float
+    timings: dict[str, float] = field(default_factory=dict)
+    stats: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def prepare_points(points: np.ndarray, *, max_points: int | None = None, voxel: float | None = None, seed: int = 0) -> tuple[np.ndarray, dict[str, int]]:
+    """Thin a cloud: one point per voxel (the one nearest its centre is not needed: the first), then a random subset."""
+    info = {"before": len(points)}
+    if voxel:
+        if voxel <= 0 or not np.isfinite(voxel):
+            raise InputError(f"--voxel {voxel:g} must be a positive length")
+        keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        points = points[np.sort(first)]
+    if max_points and len(points) > max_points:
+        if max_points < MIN_POINTS:
+            raise InputError(f"--max-points {max_points} is below the {MIN_POINTS} points meshing needs")
+        idx = np.random.default_rng(seed).choice(len(points), max_points, replace=False)
+        points = points[np.sort(idx)]
+    info["after"] = len(points)
+    return points, info
+
+
+def _check_cloud(points: np.ndarray) -> None:
+    n = len(points)
+    if n < MIN_POINTS:
+        raise InputError(f"the cloud has {n} distinct points; meshing needs at least {MIN_POINTS} (a tetrahedron)")
+    centred = points - points.mean(axis=0)
+    scale = np.abs(centred).max()
+    if not np.isfinite(scale):
+        raise InputError("coordinates overflow double precision; rescale the cloud (--units/--scale)")
+    if scale == 0:
+        raise InputError(f"all {n} points are identical; meshing needs points that span an area or a volume")
+    sv = np.linalg.svd(centred[:: max(1, n // 100_000)] / scale, compute_uv=False)
+    if sv[1] <= 1e-9 * sv[0]:
+        raise InputError(f"all {n} points lie on one line; meshing needs points that span an area or a volume")
+
+
+def _resolve_alpha(rule: str | float, tri: Any, dual: Any, spec: Spectrum, spacing: float) -> tuple[float, str, dict[str, Any]]:
+    extra: dict[str, Any] = {}
+    if rule == "auto":
+        choice = auto_alpha(tri, dual, spacing, spec)
+        extra = {"ladder": choice.ladder, "multiple_of_spacing": choice.multiple, "plateau": choice.plateau}
+        return choice.alpha, "auto", extra
+    if rule == "median":
+        return spec.median, "median", extra
+    if rule == "all-points":
+        return critical_all_points(tri), "all-points", extra
+    if rule == "one-region":
+        return critical_one_region(tri, spec), "one-region", extra
+    if isinstance(rule, str) and rule.startswith("q"):
+        return spec.quantile(float(rule[1:])), rule, extra
+    alpha = float(rule)
+    if not (spec.min <= alpha <= spec.max):
+        raise InputError(f"alpha {alpha:g} is outside the spectrum {spec.describe()} of this cloud (a radius in the cloud's units)")
+    return alpha, "value", extra
+
+
+@dataclass
+class Analysis:
+    """Steps 1-3 of the MCA, computed once and shared by every alpha tried."""
+
+    points: np.ndarray
+    planar: bool
+    axes: np.ndarray
+    tri: Any
+    dual: Any
+    spec: Spectrum
+    spacing: float
+    timings: dict[str, float]
+
+
+def analyse(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, progress: Progress | None = None) -> Analysis:
+    """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3)."""
+    say = progress or (lambda _: None)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    _check_cloud(points)
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    centre, axes, thin = plane_frame(points)
+    planar = thin <= planar_tolerance
+    say("Delaunay triangulation" + (" (planar cloud, 2D)" if planar else ""))
+    tri = triangulate(points, planar=planar, frame=(centre, axes))
+    timings["delaunay"] = time.perf_counter() - t
+    t = time.perf_counter()
+    spec = spectrum(tri)
+    spacing = median_spacing(tri.coords) * tri.scale
+    dual = S.dual_graph(tri)
+    timings["radii"] = time.perf_counter() - t
+    return Analysis(points, planar, axes, tri, dual, spec, spacing, timings)
+
+
+def mesh_cloud(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, progress: Progress | None = None, **options: Any) -> MCAResult:
+    """Mesh a cloud (n, 3) with the MCA; ``options`` are those of ``extract``."""
+    return extract(analyse(points, planar_tolerance=planar_tolerance, progress=progress), progress=progress, **options)
+
+
+def extract(
+    an: Analysis,
+    *,
+    alpha: str | float = "auto",
+    solid: bool | None = None,
+    hole_threshold: float = 0.0,
+    region_threshold: float | None = None,
+    thickness: float | None = None,
+    progress: Progress | None = None,
+    name: str = "part",
+) -> MCAResult:
+    """Steps 3-5 of the MCA for one alpha: the surface of the chosen simplices.
+
+    Parameters
+    ----------
+    alpha : 'auto' | 'median' | 'all-points' | 'one-region' | 'qX' | float
+        The rule or radius (cloud units).
+    solid : bool, optional
+        Carve from outside and make the surface a closed 2-manifold. Default: True
+        for 'auto', False for the paper's rules (the paper's surface, exactly).
+    hole_threshold, region_threshold : float
+        Fill enclosed voids up to this volume; drop regions below this volume
+        (MATLAB's HoleThreshold and RegionThreshold), in cloud units cubed.
+    thickness : float, optional
+        Planar clouds: extrude the 2D shape into a closed plate this thick.
+    """
+    say = progress or (lambda _: None)
+    tri, dual, spec, points = an.tri, an.dual, an.spec, an.points
+    timings = dict(an.timings)
+    warnings: list[str] = []
+    rule = parse_alpha(alpha) if isinstance(alpha, str) else parse_alpha(repr(float(alpha)))
+    solid_rule = (rule == "auto") if solid is None else solid
+
+    t = time.perf_counter()
+    say("choosing alpha")
+    value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
+    timings["alpha"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    stats: dict[str, Any] = dict(extra)
+    if solid_rule:
+        say("carving the solid and resolving singular edges and vertices")
+        mask = S.carve(dual, value)
+        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value)
+        total = float(tri.size[mask].sum())
+        min_region = total * REGION_SHARE if region_threshold is None else region_threshold
+        mask, dropped = S.drop_small_regions(dual, mask, tri.size, min_region)
+        stats.update(simplices_flipped=flipped, regions_dropped=dropped)
+    else:
+        mask = S.paper_solid(tri, value)
+        if hole_threshold > 0:
+            mask = S.fill_voids(dual, mask, max_size=hole_threshold, size=tri.size)
+        if region_threshold:
+            mask, dropped = S.drop_small_regions(dual, mask, tri.size, region_threshold)
+            stats["regions_dropped"] = dropped
+    timings["manifold"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    facets = S.boundary_facets(tri, mask)
+    vertices, faces = points, facets
+    if tri.dim == 2:
+        faces = sheet_faces(tri.simplices, tri.coords, mask)
+        if thickness is not None:
+            if thickness <= 0 or not np.isfinite(thickness):
+                raise InputError(f"--thickness {thickness:g} must be a positive length")
+            vertices, faces = extrude(points, faces, facets, np.cross(an.axes[0], an.axes[1]), thickness)
+        else:
+            warnings.append(
+                "the cloud is planar: the result is a flat sheet with no volume; give --thickness to extrude it into a printable plate"
+            )
+    mesh = _compact(vertices, faces, name)
+    timings["boundary"] = time.perf_counter() - t
+    if len(mesh.faces) == 0:
+        raise InputError(
+            f"alpha {value:g} keeps no {'tetrahedra' if tri.dim == 3 else 'triangles'}; choose a larger alpha in {spec.describe()}"
+        )
+    on_surface = np.zeros(len(points), bool)
+    on_surface[np.unique(facets)] = True
+    touched = np.zeros(len(points), bool)
+    touched[tri.simplices[mask].ravel()] = True
+    stats.update(
+        kept_simplices=int(mask.sum()),
+        solid_volume=float(tri.size[mask].sum()),
+        points_on_surface=float(on_surface.mean()),
+        points_missed=int((~touched).sum()),
+    )
+    if solid_rule and tri.dim == 3:
+        _explain_open_scan(stats, warnings, extra, len(points))
+    return MCAResult(
+        mesh=mesh,
+        rule=rule_name,
+        alpha=value,
+        solid_rule=solid_rule,
+        planar=an.planar,
+        spectrum={"min": spec.min, "median": spec.median, "max": spec.max},
+        n_points=len(points),
+        n_simplices=tri.n_simplices,
+        n_flat=int(tri.flat.sum()),
+        spacing=an.spacing,
+        timings=timings,
+        stats=stats,
+        warnings=warnings,
+    )
+
+
+def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
+    missed = stats["points_missed"]
+    if extra and not extra.get("plateau", True):
+        warnings.append(
+            "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
+            "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
+        )
+    elif missed > 0.01 * n:
+        warnings.append(
+            f"{missed} of {n} points ({missed / n:.1%}) lie outside the solid: the cloud may be an open scan "
+            "(one view) or hold outliers; compare alphas with 'printprep alphas'"
+        )
+
+
+def _compact(vertices: np.ndarray, faces: np.ndarray, name: str) -> Mesh:
+    used, inverse = np.unique(faces.ravel(), return_inverse=True)
+    return Mesh(vertices[used], inverse.reshape(-1, 3) if faces.size else np.zeros((0, 3), np.int64), name)

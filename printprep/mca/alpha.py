@@ -1,0 +1,168 @@
+"""Step 3 of the MCA: the alpha spectrum and the rules that pick alpha from it.
+
+Alpha is always a radius in the cloud's units (not squared, not a percentage).
+
+Rules
+-----
+median        the paper's default: the median circumradius
+qX            the X quantile of the spectrum (q0.9)
+<number>      a radius between the spectrum's minimum and maximum
+all-points    smallest alpha whose kept simplices touch every point (MATLAB criticalAlpha 'all-points')
+one-region    smallest alpha whose kept simplices touch every point and form one region
+              (MATLAB criticalAlpha 'one-region'; regions joined through shared vertices)
+auto          the solid rule: see ``auto_alpha``
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from printprep.errors import InputError
+from printprep.mca.delaunay import Triangulation
+from printprep.mca.solid import Dual, carve, solid_components
+
+__all__ = ["Spectrum", "spectrum", "parse_alpha", "critical_all_points", "critical_one_region", "auto_alpha", "AUTO_LADDER"]
+
+# Multiples of the median point spacing tried by the auto rule, smallest first.
+AUTO_LADDER = (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0, 14.0, 16.0, 20.0, 24.0, 32.0, 40.0, 48.0, 64.0, 96.0, 128.0)
+PLATEAU_TOLERANCE = 0.02  # volume may grow by at most this share to the next rung
+SIGNIFICANT_REGION = 0.01  # regions holding less of the volume do not count as shells
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """The circumradii of the non-flat simplices, sorted in descending order (the paper's order)."""
+
+    radii: np.ndarray
+
+    @property
+    def min(self) -> float:
+        return float(self.radii[-1])
+
+    @property
+    def max(self) -> float:
+        return float(self.radii[0])
+
+    @property
+    def median(self) -> float:
+        return float(np.median(self.radii))
+
+    def quantile(self, q: float) -> float:
+        return float(np.quantile(self.radii, q))
+
+    def describe(self) -> str:
+        return f"[{self.min:.6g}, {self.max:.6g}] (median {self.median:.6g})"
+
+
+def spectrum(tri: Triangulation) -> Spectrum:
+    radii = tri.radius[~tri.flat]
+    if len(radii) == 0:
+        raise InputError("every simplex of the triangulation is flat; the points are degenerate")
+    return Spectrum(np.sort(radii)[::-1])
+
+
+def parse_alpha(text: str) -> str | float:
+    """'auto' | 'median' | 'all-points' | 'one-region' | 'q0.9' | a positive number."""
+    text = text.strip().lower()
+    if text in ("auto", "median", "all-points", "one-region"):
+        return text
+    if re.fullmatch(r"q(0(\.\d+)?|1(\.0*)?)", text):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(
+            f"alpha {text!r} is not understood; give auto, median, all-points, one-region, qX (0..1) or a radius"
+        ) from None
+    if not np.isfinite(value) or value <= 0:
+        raise InputError(f"alpha {text!r} must be a positive radius in the cloud's units")
+    return value
+
+
+def critical_all_points(tri: Triangulation) -> float:
+    """Smallest alpha at which every point belongs to a kept simplex."""
+    d1 = tri.simplices.shape[1]
+    r = np.repeat(np.where(tri.flat, np.inf, tri.radius), d1)
+    v = tri.simplices.ravel()
+    best = np.full(len(tri.coords), np.inf)
+    np.minimum.at(best, v, r)
+    used = np.isfinite(best)
+    return float(best[used].max())
+
+
+def critical_one_region(tri: Triangulation, spec: Spectrum) -> float:
+    """Smallest alpha (from the spectrum) at which all points form one region, by bisection."""
+    lo_alpha = critical_all_points(tri)
+    radii = spec.radii[::-1]  # ascending
+    lo = int(np.searchsorted(radii, lo_alpha))
+    hi = len(radii) - 1
+    n = len(tri.coords)
+
+    def one_region(alpha: float) -> bool:
+        kept = tri.simplices[tri.radius <= alpha]
+        rows = np.concatenate([kept[:, 0]] * (kept.shape[1] - 1))
+        cols = np.concatenate([kept[:, k] for k in range(1, kept.shape[1])])
+        graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n))
+        count, labels = connected_components(graph.tocsr(), directed=False)
+        used = np.zeros(n, bool)
+        used[kept.ravel()] = True
+        return len(np.unique(labels[used])) == 1
+
+    if one_region(radii[lo]):
+        return float(radii[lo])
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if one_region(radii[mid]):
+            hi = mid
+        else:
+            lo = mid
+    return float(radii[hi])
+
+
+@dataclass
+class AutoChoice:
+    alpha: float
+    multiple: float
+    spacing: float
+    ladder: list[dict[str, float]]
+    plateau: bool
+
+
+def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -> AutoChoice:
+    """The smallest alpha whose carved solid has stopped growing.
+
+    For a surface sample, carving from outside with a small alpha leaks through the
+    gaps between samples and leaves a hollow crust; once alpha spans the gaps the
+    solid is sealed and its volume jumps to the object's. Beyond that, a larger
+    alpha only bridges concavities: the volume creeps up. The rule walks a ladder of
+    multiples of the median point spacing and takes the first rung whose volume is
+    within PLATEAU_TOLERANCE of the next rung's, with the same number of
+    significant regions (shells): sealed, and not yet bridging.
+    """
+    ladder: list[dict[str, float]] = []
+    alphas = [m * spacing for m in AUTO_LADDER if m * spacing <= spec.max]
+    if not alphas:
+        alphas = [spec.max]
+    rows = []
+    for alpha in alphas:
+        solid = carve(dual, alpha)
+        volume = float(tri.size[solid].sum())
+        count, labels = solid_components(dual, solid)
+        if count:
+            vol = np.bincount(labels[solid], weights=tri.size[solid], minlength=count)
+            regions = int((vol >= SIGNIFICANT_REGION * max(volume, 1e-300)).sum())
+        else:
+            regions = 0
+        rows.append((alpha, volume, regions))
+        ladder.append({"alpha": alpha, "multiple": alpha / spacing, "volume": volume, "regions": regions})
+        if len(rows) >= 2:
+            (a0, v0, r0), (_, v1, r1) = rows[-2], rows[-1]
+            if v0 > 0 and v0 >= (1 - PLATEAU_TOLERANCE) * v1 and r0 == r1:
+                return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
+    best = max(rows, key=lambda r: r[1])
+    return AutoChoice(best[0], best[0] / spacing, spacing, ladder, False)

@@ -1,0 +1,138 @@
+"""Steps 1-2 of the MCA: planarity, Delaunay, circumradii (vectorised, no loops).
+
+Points are centred and scaled to unit size before Qhull sees them (coordinates of
+1e12 or 1e-9 mesh the same as millimetres); radii are reported in the cloud's units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+from printprep.errors import BackendError, InputError
+
+__all__ = ["Triangulation", "triangulate", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS"]
+
+# FACET_OTHERS[d][j]: the local vertex indices of the facet opposite vertex j
+# (orientation is fixed later, geometrically, against the opposite vertex).
+FACET_OTHERS = {
+    2: np.array([[1, 2], [0, 2], [0, 1]]),
+    3: np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]),
+}
+FLAT_TOLERANCE = 1e-10  # |det| below this x (longest edge)^dim: a flat simplex
+
+
+@dataclass
+class Triangulation:
+    """A Delaunay triangulation with its circumradii.
+
+    Attributes
+    ----------
+    dim : 2 or 3
+    coords : (n, dim) float64, normalised coordinates Qhull saw (unit scale)
+    scale : float, cloud units per normalised unit
+    simplices : (t, dim + 1) int64
+    neighbors : (t, dim + 1) int64, -1 across the convex hull
+    radius : (t,) float64, circumradius in cloud units; inf for flat simplices
+    size : (t,) float64, area or volume in cloud units
+    flat : (t,) bool
+    """
+
+    dim: int
+    coords: np.ndarray
+    scale: float
+    simplices: np.ndarray
+    neighbors: np.ndarray
+    radius: np.ndarray
+    size: np.ndarray
+    flat: np.ndarray
+
+    @property
+    def n_simplices(self) -> int:
+        return len(self.simplices)
+
+
+def plane_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(centre, principal axes (3, 3) rows by decreasing spread, thickness / diagonal)."""
+    centre = points.mean(axis=0)
+    centred = points - centre
+    _, _, vt = np.linalg.svd(centred[:: max(1, len(points) // 200_000)], full_matrices=False)
+    thickness = float(np.ptp(centred @ vt[2]))
+    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
+    return centre, vt, thickness / diag if diag > 0 else 0.0
+
+
+def median_spacing(coords: np.ndarray) -> float:
+    """Median distance from a point to its nearest neighbour."""
+    sample = coords[:: max(1, len(coords) // 100_000)]
+    d, _ = cKDTree(coords).query(sample, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def triangulate(points: np.ndarray, *, planar: bool, frame: tuple[np.ndarray, np.ndarray] | None = None) -> Triangulation:
+    """Delaunay of the cloud (2D in its plane when ``planar``) with circumradii."""
+    centre = points.mean(axis=0)
+    scale = float(np.abs(points - centre).max())
+    if not np.isfinite(scale) or scale == 0:
+        raise InputError("the points have no extent (all identical) or overflow float64")
+    coords = (points - centre) / scale
+    if planar:
+        assert frame is not None
+        coords = coords @ frame[1][:2].T
+    dim = coords.shape[1]
+    try:
+        # Joggled input (QJ): a Delaunay triangulation of the points perturbed far below
+        # float precision. Without it Qhull merges the coplanar facets of flat parts and
+        # cospherical grids, 50x slower on a sampled cube (73 s against 1.4 s at 50k
+        # points), and leaves more flat simplices; the vertices stay the input points.
+        tri = Delaunay(coords, qhull_options="QJ")
+    except QhullError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "QhullError"
+        raise BackendError(f"Qhull could not triangulate the cloud ({first})") from exc
+    simplices = tri.simplices.astype(np.int64)
+    neighbors = tri.neighbors.astype(np.int64)
+    radius, size, flat = _circumradii(coords, simplices)
+    return Triangulation(dim, coords, scale, simplices, neighbors, radius * scale, size * scale**dim, flat)
+
+
+def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Circumradius, size and flatness of every simplex (normalised units)."""
+    a = coords[simplices[:, 0]]
+    edges = [coords[simplices[:, k]] - a for k in range(1, simplices.shape[1])]
+    longest = np.max([np.einsum("ij,ij->i", e, e) for e in edges], axis=0) ** 0.5
+    if coords.shape[1] == 3:
+        u, v, w = edges
+        vw, wu, uv = np.cross(v, w), np.cross(w, u), np.cross(u, v)
+        det = np.einsum("ij,ij->i", u, vw)
+        num = (
+            np.einsum("ij,ij->i", u, u)[:, None] * vw
+            + np.einsum("ij,ij->i", v, v)[:, None] * wu
+            + np.einsum("ij,ij->i", w, w)[:, None] * uv
+        )
+        size = np.abs(det) / 6.0
+    else:
+        u, v = edges
+        det = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+        uu, vv = np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)
+        num = np.column_stack([v[:, 1] * uu - u[:, 1] * vv, u[:, 0] * vv - v[:, 0] * uu])
+        size = np.abs(det) / 2.0
+    flat = np.abs(det) <= FLAT_TOLERANCE * longest ** coords.shape[1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = np.linalg.norm(num, axis=1) / (2.0 * np.abs(det))
+    radius[flat] = np.inf
+    return radius, size, flat
+
+
+def facet_radius(coords: np.ndarray, facets: np.ndarray) -> np.ndarray:
+    """Circumradius of triangle facets (3D) or half length of edge facets (2D)."""
+    if facets.shape[1] == 2:
+        return 0.5 * np.linalg.norm(coords[facets[:, 1]] - coords[facets[:, 0]], axis=1)
+    a = coords[facets[:, 0]]
+    ab, ac = coords[facets[:, 1]] - a, coords[facets[:, 2]] - a
+    bc = ac - ab
+    cross = np.linalg.norm(np.cross(ab, ac), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.linalg.norm(ab, axis=1) * np.linalg.norm(ac, axis=1) * np.linalg.norm(bc, axis=1) / (2.0 * cross)
+    return np.where(cross > 0, r, np.inf)

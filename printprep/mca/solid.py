@@ -1,0 +1,404 @@
+"""Steps 4-5 of the MCA: which simplices are solid, and the surface that bounds them.
+
+Two ways to pick the solid simplices:
+
+* the paper's rule, ``kept = radius <= alpha`` (``paper_solid``), whose boundary is
+  the paper's matrix D: every facet not shared by two kept simplices;
+* carving from outside (``carve``): a simplex is outside when it can be reached
+  from the exterior of the convex hull through facets whose circumradius exceeds
+  alpha (a ball of radius alpha fits through). Every simplex the paper keeps stays
+  solid, and the regions they enclose are filled.
+
+``make_manifold`` then flips simplices until the boundary is a 2-manifold (no
+edge with more than two faces, no vertex whose faces form two fans) and fills
+enclosed voids, so the boundary is closed and manifold *by construction*.
+Everything here works on whole arrays; no Python loop runs over simplices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
+
+DEBUG = False
+LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
+__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "drop_small_regions"]
+
+
+@dataclass
+class Dual:
+    """Facet adjacency of a triangulation: interior facets (a, b) and hull facets (t)."""
+
+    pair_a: np.ndarray
+    pair_b: np.ndarray
+    pair_r: np.ndarray
+    hull_t: np.ndarray
+    hull_r: np.ndarray
+    n: int
+
+
+def dual_graph(tri: Triangulation) -> Dual:
+    """Every facet once, with its circumradius in cloud units."""
+    nb = tri.neighbors
+    t_idx, j_idx = np.nonzero((nb > np.arange(len(nb))[:, None]) | (nb < 0))
+    facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
+    radius = facet_radius(tri.coords, facets) * tri.scale
+    other = nb[t_idx, j_idx]
+    hull = other < 0
+    return Dual(t_idx[~hull], other[~hull], radius[~hull], t_idx[hull], radius[hull], len(nb))
+
+
+def _outside_component(n: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Mask of the nodes 0..n-1 in the same component as node n (the exterior)."""
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
+    _, labels = connected_components(graph, directed=False)
+    return labels[:n] == labels[n]
+
+
+def carve(dual: Dual, alpha: float) -> np.ndarray:
+    """Solid mask: every simplex not reachable from outside through facets wider than alpha."""
+    m, h = dual.pair_r > alpha, dual.hull_r > alpha
+    rows = np.concatenate([dual.pair_a[m], dual.hull_t[h]])
+    cols = np.concatenate([dual.pair_b[m], np.full(int(h.sum()), dual.n)])
+    return ~_outside_component(dual.n, rows, cols)
+
+
+def paper_solid(tri: Triangulation, alpha: float) -> np.ndarray:
+    """The paper's rule: keep the simplices whose circumradius is at most alpha."""
+    return tri.radius <= alpha
+
+
+def fill_voids(dual: Dual, solid: np.ndarray, max_size: float = np.inf, size: np.ndarray | None = None) -> np.ndarray:
+    """Solid with the enclosed non-solid regions (not connected to the exterior) filled.
+
+    With ``max_size`` only voids up to that volume (area in 2D) are filled.
+    """
+    empty = ~solid
+    m = empty[dual.pair_a] & empty[dual.pair_b]
+    h = empty[dual.hull_t]
+    rows = np.concatenate([dual.pair_a[m], dual.hull_t[h]])
+    cols = np.concatenate([dual.pair_b[m], np.full(int(h.sum()), dual.n)])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(dual.n + 1, dual.n + 1)).tocsr()
+    _, labels = connected_components(graph, directed=False)
+    void = empty & (labels[: dual.n] != labels[dual.n])
+    if np.isfinite(max_size) and void.any():
+        assert size is not None
+        vol = np.bincount(labels[: dual.n][void], weights=size[void], minlength=labels.max() + 1)
+        void &= vol[labels[: dual.n]] <= max_size
+    return solid | void
+
+
+def solid_components(dual: Dual, solid: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected regions of solid simplices (through shared facets); labels -1 for non-solid."""
+    m = solid[dual.pair_a] & solid[dual.pair_b]
+    graph = coo_matrix((np.ones(int(m.sum()), np.int8), (dual.pair_a[m], dual.pair_b[m])), shape=(dual.n, dual.n))
+    _, labels = connected_components(graph.tocsr(), directed=False)
+    labels = np.where(solid, labels, -1)
+    uniq, labels_c = np.unique(labels, return_inverse=True)
+    has_empty = bool(len(uniq)) and uniq[0] == -1
+    labels_c = labels_c - (1 if has_empty else 0)
+    return len(uniq) - int(has_empty), np.where(solid, labels_c, -1)
+
+
+def drop_small_regions(dual: Dual, solid: np.ndarray, size: np.ndarray, min_size: float) -> tuple[np.ndarray, int]:
+    """Solid without the regions smaller than ``min_size``; returns (solid, regions dropped)."""
+    count, labels = solid_components(dual, solid)
+    if count == 0:
+        return solid, 0
+    vol = np.bincount(labels[solid], weights=size[solid], minlength=count)
+    small = vol < min_size
+    if not small.any():
+        return solid, 0
+    out = solid.copy()
+    out[solid] = ~small[labels[solid]]
+    return out, int(small.sum())
+
+
+def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
+    """(f, dim) vertex indices of the facets between solid and non-solid, oriented outward.
+
+    With ``tets``, only the facets of those simplices.
+    """
+    tets = np.arange(tri.n_simplices) if tets is None else tets
+    nb = tri.neighbors[tets]
+    across = np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
+    t_loc, j_idx = np.nonzero(solid[tets][:, None] & ~across)
+    t_idx = tets[t_loc]
+    facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
+    apex = tri.coords[tri.simplices[t_idx, j_idx]]
+    p = tri.coords[facets]
+    if tri.dim == 3:
+        inward = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), apex - p[:, 0]) > 0
+        facets[inward] = facets[inward][:, [0, 2, 1]]
+    else:
+        e, q = p[:, 1] - p[:, 0], apex - p[:, 0]
+        inward = e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] < 0  # the solid must lie left of the edge
+        facets[inward] = facets[inward][:, ::-1]
+    return facets
+
+
+# -- manifold resolution ----------------------------------------------------
+def _edge_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+    return np.minimum(a, b) * n + np.maximum(a, b)
+
+
+def singular_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(k, 2) edges used by more than two boundary faces."""
+    keys = _edge_keys(faces, np.roll(faces, -1, axis=1), n_vertices).ravel()
+    uniq, counts = np.unique(keys, return_counts=True)
+    bad = uniq[counts > 2]
+    return np.column_stack([bad // n_vertices, bad % n_vertices])
+
+
+def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """Vertices whose incident faces form more than one fan (edge-manifold input)."""
+    if faces.shape[1] == 2:  # 2D: a vertex on more than two boundary edges
+        counts = np.bincount(faces.ravel(), minlength=n_vertices)
+        return np.nonzero(counts > 2)[0]
+    f = len(faces)
+    keys = _edge_keys(faces, np.roll(faces, -1, axis=1), n_vertices).ravel()
+    order = np.argsort(keys, kind="stable")
+    ks = keys[order]
+    paired = ks[:-1] == ks[1:]
+    first, second = order[:-1][paired], order[1:][paired]  # half-edge id = 3 * face + k
+    fa, ka, fb = first // 3, first % 3, second // 3
+    a, b = faces[fa, ka], faces[fa, (ka + 1) % 3]
+    pos_a = np.argmax(faces[fb] == a[:, None], axis=1)
+    pos_b = np.argmax(faces[fb] == b[:, None], axis=1)
+    # corner id = 3 * face + position; corners at one vertex are linked across a shared edge
+    rows = np.concatenate([3 * fa + ka, 3 * fa + (ka + 1) % 3])
+    cols = np.concatenate([3 * fb + pos_a, 3 * fb + pos_b])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(3 * f, 3 * f))
+    _, labels = connected_components(graph.tocsr(), directed=False)
+    vertex = faces.ravel()
+    fan_keys = np.unique(vertex * (int(labels.max()) + 1) + labels)
+    fans = np.bincount(fan_keys // (int(labels.max()) + 1), minlength=n_vertices)
+    return np.nonzero(fans > 1)[0]
+
+
+class _VertexStar:
+    """Simplices around each vertex (a CSR built once), for local updates."""
+
+    def __init__(self, tri: Triangulation) -> None:
+        flat = tri.simplices.ravel()
+        self.order = np.argsort(flat, kind="stable") // tri.simplices.shape[1]
+        self.ptr = np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(tri.coords)))])
+
+    def tets(self, vertices: np.ndarray) -> np.ndarray:
+        start, stop = self.ptr[vertices], self.ptr[vertices + 1]
+        lengths = stop - start
+        if lengths.sum() == 0:
+            return np.zeros(0, np.int64)
+        idx = np.repeat(start - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths) + np.arange(lengths.sum())
+        return np.unique(self.order[idx])
+
+
+def _incidence(tri: Triangulation, elements: np.ndarray, star: _VertexStar) -> tuple[np.ndarray, np.ndarray]:
+    """(simplex, element) pairs: simplices holding each singular vertex or edge."""
+    s = tri.simplices
+    ends = np.unique(elements.ravel())
+    cand = star.tets(ends)
+    if elements.ndim == 1:
+        r, c = np.nonzero(np.isin(s[cand], elements))
+        return cand[r], np.searchsorted(elements, s[cand[r], c])
+    n = len(tri.coords)
+    want = _edge_keys(elements[:, 0], elements[:, 1], n)
+    order = np.argsort(want)
+    d = s.shape[1]
+    keys = np.column_stack([_edge_keys(s[cand, i], s[cand, j], n) for i in range(d) for j in range(i + 1, d)])
+    pos = np.searchsorted(want[order], keys).clip(max=len(want) - 1)
+    r, c = np.nonzero(want[order][pos] == keys)
+    return cand[r], order[pos[r, c]]
+
+
+def _flip_around(
+    tri: Triangulation, solid: np.ndarray, elements: np.ndarray, *, mode: str, flipped: np.ndarray, star: _VertexStar, fill_limit: float = np.inf,
+    late_filled: np.ndarray | None = None,
+) -> np.ndarray:
+    """Leave one solid and one empty run of simplices around each singular element.
+
+    Around a singular vertex or edge the simplices fall into runs of the same state
+    (connected through facets that hold the element). Either every solid run but the
+    largest is carved away, or every empty run but the largest is filled, whichever
+    changes less volume; the exterior counts as an empty run of infinite volume.
+    """
+    t_of, e_of = _incidence(tri, elements, star)
+    # Fix only elements that share no simplex with a lower-numbered one this round:
+    # simultaneous fixes of neighbouring elements undo each other.
+    owner = np.full(tri.n_simplices, len(elements))
+    np.minimum.at(owner, t_of, e_of)
+    free = np.ones(len(elements), bool)
+    free[e_of[owner[t_of] != e_of]] = False
+    keep_pairs = free[e_of]
+    t_of, e_of = t_of[keep_pairs], e_of[keep_pairs]
+    n_t = tri.n_simplices
+    key = e_of * n_t + t_of
+    order = np.argsort(key)
+    key_sorted = key[order]
+    rows, cols = [], []
+    elem_vertices = elements[e_of][:, None] if elements.ndim == 1 else elements[e_of]
+    for j in range(tri.simplices.shape[1]):
+        nb = tri.neighbors[t_of, j]
+        apex = tri.simplices[t_of, j]
+        holds = ~(apex[:, None] == elem_vertices).any(axis=1)  # the facet opposite j holds the element
+        ok = holds & (nb >= 0)
+        k2 = e_of * n_t + np.maximum(nb, 0)
+        pos = np.searchsorted(key_sorted, k2).clip(max=len(key_sorted) - 1)
+        ok &= key_sorted[pos] == k2
+        ok &= solid[t_of] == solid[np.maximum(nb, 0)]
+        rows.append(np.nonzero(ok)[0])
+        cols.append(order[pos[ok]])
+    m = len(t_of)
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    _, group = connected_components(coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(m, m)).tocsr(), directed=False)
+    vol = np.where(tri.flat[t_of], 0.0, tri.size[t_of])
+    hull_run = np.zeros(m, bool)
+    for j in range(tri.simplices.shape[1]):
+        apex = tri.simplices[t_of, j]
+        hull_run |= (tri.neighbors[t_of, j] < 0) & ~(apex[:, None] == elem_vertices).any(axis=1)
+    g_vol = np.bincount(group, weights=vol, minlength=group.max() + 1)
+    g_hull = np.bincount(group, weights=hull_run & ~solid[t_of], minlength=len(g_vol)) > 0
+    g_vol[g_hull] = np.inf
+    g_elem = np.zeros(len(g_vol), np.int64)
+    g_elem[group] = e_of
+    g_solid = np.zeros(len(g_vol), bool)
+    g_solid[group] = solid[t_of]
+    k = len(elements)
+    big_solid, big_empty = np.zeros(k), np.zeros(k)
+    np.maximum.at(big_solid, g_elem[g_solid], g_vol[g_solid])
+    np.maximum.at(big_empty, g_elem[~g_solid], g_vol[~g_solid])
+    tot_solid = np.bincount(g_elem[g_solid], weights=g_vol[g_solid], minlength=k)
+    finite_empty = ~g_solid & ~g_hull
+    tot_empty = np.bincount(g_elem[finite_empty], weights=g_vol[finite_empty], minlength=k)
+    n_inf = np.bincount(g_elem[~g_solid & g_hull], minlength=k)
+    cost_fill = np.where(n_inf >= 2, np.inf, np.where(n_inf == 1, tot_empty, tot_empty - big_empty))
+    # the run kept at each element: its largest (first largest on ties)
+    keep = np.zeros(len(g_vol), bool)
+    for state, big in ((True, big_solid), (False, big_empty)):
+        sel = np.nonzero(g_solid == state)[0]
+        cand = sel[g_vol[sel] == big[g_elem[sel]]]
+        _, first = np.unique(g_elem[cand], return_index=True)
+        keep[cand[first]] = True
+    cost_carve = tot_solid - big_solid
+    # hysteresis: an option that would undo an earlier flip is never the cheaper one
+    undo = ~keep[group] & flipped[t_of]
+    if mode == "min":
+        cost_carve = np.where(np.bincount(e_of, weights=undo & solid[t_of], minlength=k) > 0, np.inf, cost_carve)
+        cost_fill = np.where(np.bincount(e_of, weights=undo & ~solid[t_of], minlength=k) > 0, np.inf, cost_fill)
+    fill = np.zeros(k, bool) if mode in ("carve", "remove") else cost_fill < cost_carve
+    single_solid_run = tot_solid - big_solid == 0  # carving would change nothing
+    if mode in ("min", "free"):  # where only one side can act, it acts
+        fill |= single_solid_run & np.isfinite(cost_fill)
+    if mode == "remove":  # a small hole is filled rather than the element dug out, once per simplex
+        refill = np.bincount(e_of, weights=~keep[group] & ~solid[t_of] & late_filled[t_of], minlength=k) > 0
+        fill |= single_solid_run & (cost_fill <= np.maximum(fill_limit, tot_solid)) & ~refill
+    change = ~keep[group] & np.where(solid[t_of], ~fill[e_of], fill[e_of])
+    if mode == "remove":  # last resort: take the element off the surface altogether
+        change |= solid[t_of] & ~fill[e_of]
+    if DEBUG and mode in ("remove", "purge"):
+        for e in range(min(k, 3)):
+            gs = np.nonzero(g_elem == e)[0]
+            print("  elem", e, [(bool(g_solid[g]), float(g_vol[g] / fill_limit), int((group == g).sum()), bool(g_hull[g])) for g in gs], fill[e], cost_fill[e] / fill_limit)
+    if mode == "purge":  # when even that changed nothing
+        change = solid[t_of].copy()
+    change &= solid[t_of] | ~tri.flat[t_of]  # a flat simplex is never filled: it would be shed again
+
+    out = solid.copy()
+    out[t_of[change]] = ~solid[t_of[change]]
+    return out
+
+
+def _shed_flat(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
+    """Flat (zero-volume) simplices may not sit on the boundary: their facets fold onto each other.
+
+    With ``tets``, only those simplices and the flat ones next to them are examined.
+    """
+    if not tri.flat.any():
+        return solid
+    solid = solid.copy()
+    cand = np.nonzero(tri.flat)[0] if tets is None else tets[tri.flat[tets]]
+    for _ in range(100):
+        if len(cand) == 0:
+            break
+        nb = tri.neighbors[cand]
+        touches = (~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)).any(axis=1)
+        shed = cand[solid[cand] & touches]
+        if len(shed) == 0:
+            break
+        solid[shed] = False
+        nxt = tri.neighbors[shed].ravel()
+        cand = np.unique(nxt[nxt >= 0])
+        cand = cand[tri.flat[cand]]
+    return solid
+
+
+def _singular(tri: Triangulation, solid: np.ndarray, star: _VertexStar, near: np.ndarray | None) -> np.ndarray:
+    """Singular edges (k, 2) if any, else singular vertices (k,), near the given vertices (None: all)."""
+    n = len(tri.coords)
+    if near is None:
+        faces = boundary_facets(tri, solid)
+    else:
+        faces = boundary_facets(tri, solid, star.tets(near))
+    if tri.dim == 3:
+        edges = singular_edges(faces, n)
+        if near is not None and len(edges):
+            edges = edges[np.isin(edges, near).any(axis=1)]
+        if len(edges):
+            return edges
+    verts = singular_vertices(faces, n)
+    if near is not None:
+        verts = verts[np.isin(verts, near)]
+    return verts
+
+
+def make_manifold(
+    tri: Triangulation, dual: Dual, solid: np.ndarray, *, alpha: float = np.inf, max_rounds: int = 1000
+) -> tuple[np.ndarray, int]:
+    """Flip simplices until the boundary is a closed 2-manifold; returns (solid, simplices flipped).
+
+    Enclosed voids are filled. Each round fixes the singular edges (then vertices)
+    that share no simplex; an option that would undo an earlier flip is avoided, and
+    when nothing else helps the smaller solid runs are carved. Only the surroundings
+    of the last round's flips are examined again, so a round costs what it changes.
+    """
+    start = solid
+    star = _VertexStar(tri)
+    rounds = 0
+    flipped = np.zeros(tri.n_simplices, bool)
+    late_filled = np.zeros(tri.n_simplices, bool)
+    while rounds < max_rounds:
+        filled = fill_voids(dual, _shed_flat(tri, solid))
+        if rounds and (filled == solid).all():
+            break
+        solid = filled
+        near: np.ndarray | None = None
+        while rounds < max_rounds:
+            rounds += 1
+            bad = _singular(tri, solid, star, near)
+            if len(bad) == 0 and near is not None:
+                bad = _singular(tri, solid, star, None)  # confirm on the whole surface
+            if len(bad) == 0:
+                break
+            late = rounds > LATE_ROUND  # from then on only carving, which must end
+            for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
+                new = _flip_around(
+                    tri, solid, bad, mode=mode, flipped=flipped, star=star, fill_limit=alpha**tri.dim, late_filled=late_filled
+                )
+                if not (new == solid).all():
+                    break
+            if DEBUG:
+                print("round", rounds, mode, bad.shape, int((new != solid).sum()), tri.size[solid].sum() - tri.size[new].sum())
+            near_bad = np.unique(bad.ravel())
+            new = _shed_flat(tri, new, star.tets(near_bad))
+            changed = np.nonzero(new != solid)[0]
+            flipped[changed] = True
+            if late:
+                late_filled |= new & ~solid
+            near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad]))
+            solid = new
+    return solid, int((solid != start).sum())

@@ -1,0 +1,208 @@
+"""Is a mesh printable? Checks that count each defect class, and one verdict.
+
+``validate(mesh)`` returns a ``Validation``: a list of ``Check`` (name, count,
+pass/fail, what it means and what to do) and the geometry in millimetres. A mesh
+is printable when every check passes: manifold3d accepts it with a positive volume,
+every edge has exactly two faces, no vertex is pinched, winding is consistent and
+outward, there are no degenerate, duplicate or self-intersecting faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from printprep import backend
+from printprep.errors import BackendError
+from printprep.mesh import Mesh, face_areas
+
+__all__ = ["Check", "Validation", "validate", "edge_topology", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+
+SCHEMA_VERSION = "printprep.validation/1"
+DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    count: int
+    detail: str
+    advice: str = ""
+
+
+@dataclass
+class Validation:
+    checks: list[Check]
+    metrics: dict[str, Any]
+    shells: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def printable(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    @property
+    def failed(self) -> list[Check]:
+        return [c for c in self.checks if not c.passed]
+
+    def count(self, name: str) -> int:
+        return next(c.count for c in self.checks if c.name == name)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "schema": SCHEMA_VERSION,
+            "printable": self.printable,
+            "failed": [c.name for c in self.failed],
+            "checks": [asdict(c) for c in self.checks],
+            "metrics": self.metrics,
+            "shells": self.shells,
+        }
+
+
+def edge_topology(faces: np.ndarray, n_vertices: int) -> dict[str, np.ndarray]:
+    """Per undirected edge: vertices, face count, and whether two faces run it the same way."""
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    n = np.int64(max(n_vertices, 1))
+    undirected = np.minimum(a, b) * n + np.maximum(a, b)
+    directed = a * n + b
+    edges, inverse, counts = np.unique(undirected, return_inverse=True, return_counts=True)
+    d_uniq, d_counts = np.unique(directed, return_counts=True)
+    same_way = np.zeros(len(edges), bool)
+    dup_directed = d_uniq[d_counts > 1]
+    if len(dup_directed):
+        und = np.minimum(dup_directed // n, dup_directed % n) * n + np.maximum(dup_directed // n, dup_directed % n)
+        same_way[np.searchsorted(edges, und)] = True
+    return {
+        "edges": np.column_stack([edges // n, edges % n]),
+        "counts": counts,
+        "face_of_halfedge_edge": inverse,
+        "same_way": same_way,
+    }
+
+
+def _shells(mesh: Mesh) -> tuple[int, np.ndarray]:
+    f = mesh.faces
+    m = len(f)
+    # faces joined through shared vertices: face -> vertex bipartite graph
+    rows = np.repeat(np.arange(m), 3)
+    graph = coo_matrix((np.ones(3 * m, np.int8), (rows, m + f.ravel())), shape=(m + len(mesh.vertices),) * 2)
+    _, labels = connected_components(graph.tocsr(), directed=False)
+    face_labels = labels[:m]
+    uniq, compact = np.unique(face_labels, return_inverse=True)
+    return len(uniq), compact
+
+
+def _shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
+    tri = mesh.vertices[mesh.faces]
+    tri = tri - mesh.vertices[mesh.faces].reshape(-1, 3).mean(axis=0)
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    return np.bincount(labels, weights=vol, minlength=count)
+
+
+def _manifold_check(mesh: Mesh) -> tuple[str, float]:
+    if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max() > backend.COORDINATE_LIMIT:
+        return "coordinates out of range", 0.0
+    man = mesh.to_manifold()
+    status = man.status()
+    return str(status).split(".")[-1], float(man.volume()) if status.name == "NoError" else 0.0
+
+
+def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
+    """Every printability check, with counts; see the module docstring."""
+    v, f = mesh.vertices, mesh.faces
+    diag = mesh.diagonal
+    topo = edge_topology(f, len(v))
+    counts = topo["counts"]
+    boundary = int((counts == 1).sum())
+    nm_edges = int((counts > 2).sum())
+    inconsistent = int((topo["same_way"] & (counts == 2)).sum())
+    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    with np.errstate(over="ignore", invalid="ignore"):
+        areas = face_areas(v, f)
+        degenerate = int((repeated | ~(areas > DEGENERATE_AREA * diag**2)).sum())
+    sorted_faces = np.sort(f, axis=1)
+    duplicates = len(f) - len(np.unique(sorted_faces, axis=0))
+    n_shells, labels = _shells(mesh)
+    with np.errstate(over="ignore", invalid="ignore"):
+        shell_vol = _shell_volumes(mesh, labels, n_shells)
+    # a shell is closed when none of its edges is a boundary or non-manifold edge
+    edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
+    bad_edge = counts[edge_face] != 2
+    open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
+    inverted = int(((shell_vol < 0) & ~open_shell).sum())
+    try:
+        pml = backend.topology(mesh)
+        nm_vertices = int(pml["non_two_manifold_vertices"])
+    except (BackendError, Exception):  # noqa: BLE001 - reported as unknown, not fatal
+        pml, nm_vertices = {}, -1
+    si = -1
+    if self_intersections:
+        try:
+            si = int(backend.self_intersecting_faces(mesh).sum())
+        except (BackendError, Exception):  # noqa: BLE001
+            si = -1
+    status, man_volume = _manifold_check(mesh)
+    used = np.unique(f)
+    euler = int(len(used) - len(counts) + len(f))
+    closed = boundary == 0 and nm_edges == 0
+    genus = (2 * n_shells - euler) // 2 if closed else None
+    checks = [
+        Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
+              f"manifold3d status {status}, volume {man_volume:.6g} mm^3",
+              "repair the mesh: printprep repair" if status != "NoError" else ("the mesh is inside out: printprep repair re-orients it" if man_volume <= 0 else "")),
+        Check("boundary_edges", boundary == 0, boundary, f"{boundary} edges with one face (holes)",
+              "close the holes: printprep repair (--max-hole-edges)"),
+        Check("non_manifold_edges", nm_edges == 0, nm_edges, f"{nm_edges} edges shared by more than two faces",
+              "printprep repair splits or removes them"),
+        Check("non_manifold_vertices", nm_vertices == 0, max(nm_vertices, 0),
+              f"{nm_vertices} pinched vertices" if nm_vertices >= 0 else "could not be counted (PyMeshLab failed)",
+              "printprep repair splits them"),
+        Check("winding", inconsistent == 0, inconsistent, f"{inconsistent} edges where two faces wind the same way",
+              "printprep repair re-orients the faces coherently"),
+        Check("normals_outward", inverted == 0, inverted, f"{inverted} closed shells with negative volume (inside out)",
+              "printprep repair flips them"),
+        Check("degenerate_faces", degenerate == 0, degenerate, f"{degenerate} faces with (near) zero area",
+              "printprep repair removes them"),
+        Check("duplicate_faces", duplicates == 0, duplicates, f"{duplicates} faces repeated with the same vertices",
+              "printprep repair removes them"),
+        Check("self_intersections", si == 0, max(si, 0),
+              f"{si} faces intersect other faces" if si >= 0 else "could not be tested (PyMeshLab failed)",
+              "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
+    ]
+    metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)
+    shells = [
+        {"index": i, "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
+        for i in np.argsort(-np.abs(shell_vol))[:50]
+    ]
+    return Validation(checks, metrics, shells)
+
+
+def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, pml: dict[str, Any]) -> dict[str, Any]:
+    with np.errstate(over="ignore", invalid="ignore"):
+        b = mesh.bounds
+        volume = mesh.volume
+        tri = mesh.vertices[mesh.faces]
+        origin = tri.reshape(-1, 3).mean(axis=0)
+        t = tri - origin
+        vol6 = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))
+        centroid = (t.sum(axis=1) / 4.0 * vol6[:, None]).sum(axis=0) / vol6.sum() + origin if vol6.sum() else origin
+    return {
+        "vertices": int(len(mesh.vertices)),
+        "faces": int(len(mesh.faces)),
+        "volume_mm3": float(volume),
+        "manifold_volume_mm3": man_volume,
+        "area_mm2": float(mesh.area),
+        "bbox_min_mm": b[0].tolist(),
+        "bbox_max_mm": b[1].tolist(),
+        "size_mm": (b[1] - b[0]).tolist(),
+        "center_of_mass_mm": np.asarray(centroid, dtype=float).tolist(),
+        "shells": n_shells,
+        "euler_characteristic": euler,
+        "genus": genus,
+        "holes_pymeshlab": int(pml.get("number_holes", -1)) if pml else -1,
+    }
