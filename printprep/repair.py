@@ -1,0 +1,319 @@
+"""The repair ladder: the least change that makes a mesh printable, every step reported.
+
+Steps, each run only where it applies, stopping as soon as the mesh validates:
+
+1. clean      merge coincident and near-coincident vertices (tolerance relative to the
+              bounding-box diagonal), drop duplicate and degenerate faces, unreferenced vertices
+2. manifold   repair non-manifold edges (remove the extra faces) and vertices (split them)
+3. holes      close holes up to ``max_hole_edges`` edges, then orient faces coherently and
+              outward (positive volume for every closed shell)
+4. shells     drop floating shells smaller than ``min_shell_share`` of the largest
+5. union      overlapping closed shells merged into one solid with Manifold
+6. wrap       only with ``wrap=True``: CGAL's alpha wrap (watertight by construction), with
+              the volume change and the largest deviation from the input reported
+
+A mesh that validates as it comes is returned unchanged (same vertices and faces).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from printprep import backend
+from printprep.errors import BackendError
+from printprep.mesh import Mesh
+from printprep.validate import Validation, validate
+
+__all__ = ["RepairStep", "RepairReport", "repair", "orient_outward", "drop_unreferenced"]
+
+MERGE_TOLERANCE = 1e-6  # x bounding-box diagonal
+MAX_HOLE_EDGES = 1000
+MIN_SHELL_SHARE = 0.001  # of the largest shell's volume (or area, for open shells)
+PASSES = 3
+
+
+@dataclass
+class RepairStep:
+    name: str
+    action: str
+    before: dict[str, Any]
+    after: dict[str, Any]
+    changes: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RepairReport:
+    steps: list[RepairStep]
+    before: Validation
+    after: Validation
+    changed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "changed": self.changed,
+            "printable_before": self.before.printable,
+            "printable_after": self.after.printable,
+            "steps": [asdict(s) for s in self.steps],
+            "before": self.before.to_dict(),
+            "after": self.after.to_dict(),
+        }
+
+
+def _summary(mesh: Mesh, val: Validation) -> dict[str, Any]:
+    return {
+        "facets": int(len(mesh.faces)),
+        "vertices": int(len(mesh.vertices)),
+        "shells": int(val.metrics["shells"]),
+        "boundary_edges": val.count("boundary_edges"),
+        "non_manifold_edges": val.count("non_manifold_edges"),
+        "non_manifold_vertices": val.count("non_manifold_vertices"),
+        "self_intersections": val.count("self_intersections"),
+        "volume_mm3": float(val.metrics["volume_mm3"]),
+        "printable": val.printable,
+    }
+
+
+def drop_unreferenced(mesh: Mesh) -> Mesh:
+    used, inverse = np.unique(mesh.faces.ravel(), return_inverse=True)
+    return Mesh(mesh.vertices[used], inverse.reshape(-1, 3), mesh.name, list(mesh.warnings))
+
+
+def orient_outward(mesh: Mesh) -> tuple[Mesh, int]:
+    """Flip every closed, coherently wound shell whose volume is negative; returns (mesh, faces flipped)."""
+    from printprep.validate import _shell_volumes, _shells, edge_topology
+
+    n_shells, labels = _shells(mesh)
+    vol = _shell_volumes(mesh, labels, n_shells)
+    topo = edge_topology(mesh.faces, len(mesh.vertices))
+    edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
+    bad = (topo["counts"][edge_face] != 2) | topo["same_way"][edge_face]
+    open_or_mixed = np.bincount(labels, weights=bad.any(axis=1), minlength=n_shells) > 0
+    flip_shell = (vol < 0) & ~open_or_mixed
+    flip = flip_shell[labels]
+    faces = mesh.faces.copy()
+    faces[flip] = faces[flip][:, ::-1]
+    return Mesh(mesh.vertices, faces, mesh.name, list(mesh.warnings)), int(flip.sum())
+
+
+def _reversed_count(before: np.ndarray, after: np.ndarray) -> int:
+    """Faces present in both (same vertex set) whose cyclic order was reversed."""
+    def keyed(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = np.sort(f, axis=1)
+        parity = ((f[:, 0] < f[:, 1]).astype(int) + (f[:, 1] < f[:, 2]) + (f[:, 2] < f[:, 0])) % 2
+        return s, parity
+
+    sb, pb = keyed(before)
+    sa, pa = keyed(after)
+    n = max(int(before.max(initial=0)), int(after.max(initial=0))) + 1
+    kb = (sb[:, 0] * n + sb[:, 1]) * n + sb[:, 2]
+    ka = (sa[:, 0] * n + sa[:, 1]) * n + sa[:, 2]
+    order = np.argsort(kb)
+    pos = np.searchsorted(kb[order], ka).clip(max=len(kb) - 1)
+    found = kb[order][pos] == ka
+    return int((pa[found] != pb[order][pos[found]]).sum())
+
+
+def repair(
+    mesh: Mesh,
+    *,
+    merge_tolerance: float = MERGE_TOLERANCE,
+    max_hole_edges: int = MAX_HOLE_EDGES,
+    min_shell_share: float = MIN_SHELL_SHARE,
+    wrap: bool = False,
+    wrap_alpha: float | None = None,
+    progress: Any = None,
+) -> tuple[Mesh, RepairReport]:
+    """Run the ladder on ``mesh`` (millimetres); returns the repaired mesh and the report."""
+    say = progress or (lambda _: None)
+    say("validating the input")
+    first = validate(mesh)
+    current, val = mesh, first
+    steps: list[RepairStep] = []
+
+    def record(name: str, action: str, new: Mesh, changes: dict[str, Any]) -> None:
+        nonlocal current, val
+        new_val = validate(new)
+        steps.append(RepairStep(name, action, _summary(current, val), _summary(new, new_val), changes))
+        current, val = new, new_val
+
+    ladder = [_clean, _manifold, _holes, _shells_step, _union]
+    options = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
+    for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
+        before = len(steps)
+        for step in ladder:
+            if val.printable:
+                break
+            name = step.__name__.strip("_")
+            say(f"repair: {name}")
+            try:
+                result = step(current, val, **options)
+            except BackendError as exc:
+                steps.append(RepairStep(name, f"failed: {exc}", _summary(current, val), _summary(current, val)))
+                continue
+            if result is not None and result[2].faces.shape != current.faces.shape or (
+                result is not None and not np.array_equal(result[2].faces, current.faces)
+            ):
+                record(*result)
+        if val.printable or len(steps) == before:
+            break
+    if wrap and not val.printable:
+        say("repair: alpha wrap")
+        record(*_wrap(current, wrap_alpha))
+    return current, RepairReport(steps, first, val, changed=bool(steps))
+
+
+def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    tol = merge_tolerance * mesh.diagonal
+    f = backend.FILTERS
+    steps = [
+        (f["merge_close"], {"threshold": ("abs", tol)}),
+        (f["remove_duplicate_faces"], {}),
+        (f["remove_null_faces"], {}),
+        (f["remove_unreferenced"], {}),
+    ]
+    membranes = _internal_membranes(mesh)
+    inner = Mesh(mesh.vertices, mesh.faces[~membranes], mesh.name)
+    out = drop_unreferenced(_drop_degenerate(backend.pymeshlab_repair(inner, steps, "clean")))
+    changes = {
+        "merge_tolerance_mm": tol,
+        "vertices_merged": int(len(mesh.vertices) - len(out.vertices)),
+        "faces_removed": int(len(mesh.faces) - len(out.faces)),
+        "internal_faces_removed": int(membranes.sum()),
+    }
+    return "clean", f"merged vertices closer than {tol:.3g} mm, removed duplicate/degenerate faces", out, changes
+
+
+def _internal_membranes(mesh: Mesh) -> np.ndarray:
+    """Pairs of faces on the same three vertices with opposite winding: a wall inside a solid
+    (two closed bodies glued on a face). Both copies go; other duplicates keep one copy."""
+    f = mesh.faces
+    s = np.sort(f, axis=1)
+    n = np.int64(len(mesh.vertices))
+    key = (s[:, 0] * n + s[:, 1]) * n + s[:, 2]
+    parity = ((f[:, 0] < f[:, 1]).astype(int) + (f[:, 1] < f[:, 2]) + (f[:, 2] < f[:, 0])) % 2
+    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    odd = np.bincount(inverse, weights=parity, minlength=len(uniq))
+    membrane = (counts == 2) & (odd == 1)
+    return membrane[inverse]
+
+
+def _drop_degenerate(mesh: Mesh) -> Mesh:
+    from printprep.mesh import face_areas
+    from printprep.validate import DEGENERATE_AREA
+
+    f = mesh.faces
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    keep &= face_areas(mesh.vertices, f) > DEGENERATE_AREA * mesh.diagonal**2
+    return Mesh(mesh.vertices, f[keep], mesh.name)
+
+
+def _manifold(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    if val.count("non_manifold_edges") == 0 and val.count("non_manifold_vertices") == 0:
+        return None
+    f = backend.FILTERS
+    steps = [(f["repair_nm_edges"], {"method": "Remove Faces"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
+    out = drop_unreferenced(backend.pymeshlab_repair(mesh, steps * 3, "non-manifold repair"))
+    changes = {"faces_removed": int(len(mesh.faces) - len(out.faces)), "vertices_added": int(len(out.vertices) - len(mesh.vertices))}
+    return "manifold", "removed faces on non-manifold edges, split non-manifold vertices", out, changes
+
+
+HOLE_VARIANTS = (  # tried in order: plain fill refusing self-intersections, then refined fill
+    {"selfintersection": True, "refinehole": False},
+    {"selfintersection": False, "refinehole": True},
+)
+
+
+def _holes(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    holes = val.count("boundary_edges") > 0
+    winding = val.count("winding") > 0 or val.count("normals_outward") > 0 or val.metrics["volume_mm3"] <= 0
+    if not holes and not winding:
+        return None
+    f = backend.FILTERS
+    best: tuple[tuple[int, int], Mesh, dict[str, Any]] | None = None
+    for variant in HOLE_VARIANTS if holes else ({},):
+        steps: list[tuple[str, dict[str, Any]]] = []
+        if holes:
+            steps.append((f["close_holes"], {"maxholesize": int(max_hole_edges), **variant}))
+        steps.append((f["orient"], {}))
+        closed, flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "hole closing and orientation"))
+        check = validate(closed)
+        score = (check.count("boundary_edges"), check.count("self_intersections"))
+        if best is None or score < best[0]:
+            best = (score, closed, {"variant": variant, "flipped": flipped})
+        if score == (0, 0):
+            break
+    assert best is not None
+    _, out, info = best
+    added = int(len(out.faces) - len(mesh.faces))
+    reversed_ = _reversed_count(mesh.faces, out.faces) if len(out.vertices) == len(mesh.vertices) else 0
+    changes = {"faces_added": added, "faces_reversed": reversed_ + info["flipped"], "max_hole_edges": max_hole_edges,
+               "refined_fill": bool(info["variant"].get("refinehole", False))}
+    return "holes", f"closed holes up to {max_hole_edges} edges, oriented faces coherently and outward", out, changes
+
+
+def _shells_step(mesh: Mesh, val: Validation, *, min_shell_share: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    from printprep.mesh import face_areas
+    from printprep.validate import _shell_volumes, _shells
+
+    n, labels = _shells(mesh)
+    if n < 2 or min_shell_share <= 0:
+        return None
+    vol = np.abs(_shell_volumes(mesh, labels, n))
+    area = np.bincount(labels, weights=face_areas(mesh.vertices, mesh.faces), minlength=n)
+    small = (vol < min_shell_share * vol.max()) & (area < min_shell_share * area.max() * 10)
+    closed = np.array([sh["closed"] for sh in sorted(val.shells, key=lambda x: x["index"])]) if len(val.shells) == n else None
+    if closed is not None and closed.any():
+        small |= ~closed & (area < area[closed].max())  # open debris beside a closed body
+    if not small.any() or small.all():
+        return None
+    out = drop_unreferenced(Mesh(mesh.vertices, mesh.faces[~small[labels]], mesh.name))
+    changes = {"shells_removed": int(small.sum()), "faces_removed": int(small[labels].sum())}
+    return "shells", f"removed {int(small.sum())} floating shells under {min_shell_share:g} of the largest", out, changes
+
+
+def _union(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    import manifold3d
+
+    if val.count("self_intersections") == 0 or val.metrics["shells"] < 2:
+        return None
+    if any(not s["closed"] for s in val.shells) or val.count("winding") or val.count("normals_outward"):
+        return None
+    whole = mesh.to_manifold()
+    if whole.status() != manifold3d.Error.NoError:
+        return None
+    parts = whole.decompose()
+    try:
+        solid = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
+    except Exception as exc:  # noqa: BLE001
+        raise BackendError(f"Manifold union of {len(parts)} shells failed: {exc}") from exc
+    out = Mesh.from_manifold(solid, mesh.name)
+    changes = {"shells_united": len(parts), "shells_after": len(solid.decompose())}
+    return "union", f"united {len(parts)} overlapping closed shells with Manifold", out, changes
+
+
+def _wrap(mesh: Mesh, alpha: float | None) -> tuple[str, str, Mesh, dict[str, Any]]:
+    diag = mesh.diagonal
+    a = alpha if alpha else diag / 100.0
+    out = backend.alpha_wrap(mesh, alpha=a, offset=a / 10.0)
+    out, _ = orient_outward(out)
+    deviation = max(_max_deviation(out, mesh), _max_deviation(mesh, out))
+    changes = {
+        "alpha_mm": a,
+        "offset_mm": a / 10.0,
+        "volume_before_mm3": float(mesh.volume),
+        "volume_after_mm3": float(out.volume),
+        "max_deviation_mm": deviation,
+    }
+    return "wrap", f"CGAL alpha wrap (alpha {a:.3g} mm, offset {a / 10:.3g} mm)", out, changes
+
+
+def _max_deviation(a: Mesh, b: Mesh) -> float:
+    """Largest distance from a vertex of ``a`` to the surface of ``b`` (mm, vertices sampled to 20k)."""
+    from trimesh.proximity import closest_point
+
+    sample = a.vertices[:: max(1, len(a.vertices) // 20000)]
+    _, dist, _ = closest_point(b.to_trimesh(), sample)
+    return float(dist.max())
