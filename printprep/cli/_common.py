@@ -56,3 +56,27 @@ def warn(lines: list[str]) -> None:
 
 def show_progress() -> bool:
     return sys.stderr.isatty()
+
+
+class Status:
+    """A spinner with the current step on stderr when it is a terminal; silent otherwise or with --quiet."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.live = None if quiet or not sys.stderr.isatty() else err.status("working")
+
+    def __enter__(self) -> Status:
+        if self.live is not None:
+            self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.live is not None:
+            self.live.__exit__(*exc)
+
+    def __call__(self, message: str) -> None:
+        if self.live is not None:
+            self.live.update(message)
+
+
+def profile_option_help() -> str:
+    return "Printer profile: a bundled or user profile name (printprep profiles list) or a .toml path."

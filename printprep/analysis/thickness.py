@@ -1,0 +1,60 @@
+"""Local wall thickness by ray casting: from points on the surface, inward along the normal.
+
+PyMeshLab's shape diameter function averages a wide cone of rays and reads a 20 mm
+cube as about 11 mm, so the report casts single inward rays (trimesh) instead: a
+20 mm cube reads 20.0 mm. Points are sampled uniformly by area, so shares of
+samples are shares of surface area.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from printprep.mesh import Mesh
+
+__all__ = ["thickness"]
+
+SAMPLES = 2000
+
+
+def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: int = 0) -> dict[str, Any]:
+    """Thickness at ``samples`` surface points; the share thinner than ``min_wall_mm`` and where."""
+    import trimesh
+
+    tm = mesh.to_trimesh()
+    pts, face_idx = trimesh.sample.sample_surface(tm, samples, seed=seed)
+    normals = tm.face_normals[face_idx]
+    origins = pts - normals * 1e-6 * max(tm.scale, 1e-12)
+    loc, ray_idx, _ = tm.ray.intersects_location(origins, -normals, multiple_hits=False)
+    depth = np.full(len(pts), np.nan)
+    depth[ray_idx] = np.linalg.norm(loc - origins[ray_idx], axis=1)
+    valid = np.isfinite(depth)
+    thin = valid & (depth < min_wall_mm)
+    spots = _thin_spots(pts[thin], depth[thin], min_wall_mm)
+    return {
+        "min_wall_mm": min_wall_mm,
+        "samples": int(len(pts)),
+        "points": pts,
+        "thickness_mm": depth,
+        "share_thin": float(thin.sum() / max(valid.sum(), 1)),
+        "min_mm": float(np.nanmin(depth)) if valid.any() else None,
+        "median_mm": float(np.nanmedian(depth)) if valid.any() else None,
+        "thin_spots": spots,
+    }
+
+
+def _thin_spots(points: np.ndarray, depth: np.ndarray, min_wall: float, limit: int = 10) -> list[dict[str, Any]]:
+    """Thin samples grouped on a grid of 5 x the minimum wall: where to look."""
+    if len(points) == 0:
+        return []
+    cell = 5.0 * min_wall
+    keys = np.floor(points / cell).astype(np.int64)
+    uniq, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    out = []
+    for g in np.argsort(-counts)[:limit]:
+        sel = inverse == g
+        out.append({"center_mm": points[sel].mean(axis=0).round(3).tolist(), "samples": int(sel.sum()), "min_mm": float(depth[sel].min())})
+    return out

@@ -1,0 +1,151 @@
+"""`printprep mesh` and `printprep alphas`: the MCA on a point cloud."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from printprep.cli import app
+from printprep.cli._common import Status, Units, handle_errors, out, warn
+from printprep.errors import InputError, NotPrintable
+from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
+from printprep.mca import analyse, extract, prepare_points
+from printprep.mesh import Mesh
+from printprep.units import to_mm_factor
+from printprep.validate import validate
+
+ALPHA_HELP = (
+    "auto (default: a closed solid), median (the paper), all-points, one-region, qX (a quantile, e.g. q0.9), "
+    "or a radius in the cloud's units between the spectrum's minimum and maximum."
+)
+
+
+def _format_for(path: Path, fmt: str | None) -> str:
+    if fmt:
+        if fmt not in WRITE_FORMATS:
+            raise InputError(f"--format {fmt!r} is not one of {', '.join(WRITE_FORMATS)}")
+        return fmt
+    ext = path.suffix.lower()
+    return {".stl": "stl-binary", ".3mf": "3mf", ".ply": "ply", ".obj": "obj", ".off": "off"}.get(ext) or _bad_ext(path)
+
+
+def _bad_ext(path: Path) -> str:
+    raise InputError(f"{path}: cannot tell the output format from {path.suffix!r}; use .stl, .3mf, .ply, .obj, .off or --format")
+
+
+@app.command()
+@handle_errors
+def mesh(
+    cloud: Annotated[Path, typer.Argument(help="The point cloud (.xyz .txt .csv .pts .asc .ply .pcd .obj .off .npy).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The mesh to write (.stl .3mf .ply .obj .off).")],
+    alpha: Annotated[str, typer.Option(help=ALPHA_HELP)] = "auto",
+    solid: Annotated[bool | None, typer.Option("--solid/--paper", help="Carve a closed 2-manifold solid (default for auto) or keep the paper's surface exactly (default for the other rules).")] = None,
+    hole_threshold: Annotated[float, typer.Option(help="Fill enclosed voids up to this volume (cloud units cubed).")] = 0.0,
+    region_threshold: Annotated[float | None, typer.Option(help="Drop regions smaller than this volume (cloud units cubed).")] = None,
+    thickness: Annotated[float | None, typer.Option(help="Planar clouds: extrude into a plate this thick (mm).")] = None,
+    max_points: Annotated[int | None, typer.Option(help="Keep at most this many points (random, fixed seed).")] = None,
+    voxel: Annotated[float | None, typer.Option(help="Keep one point per voxel of this size (cloud units).")] = None,
+    units: Annotated[Units, typer.Option(help="Units of the cloud; the mesh is written in mm.")] = Units.mm,
+    fmt: Annotated[str | None, typer.Option("--format", help=f"Output format: {', '.join(WRITE_FORMATS)}.")] = None,
+    ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+) -> None:
+    """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
+    kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
+    check_output_path(output, inputs=[cloud])
+    c = read_cloud(cloud)
+    points, thin = prepare_points(c.points, max_points=max_points, voxel=voxel)
+    factor = to_mm_factor(units.value)
+    with Status(quiet) as status:
+        an = analyse(points, progress=status)
+        res = extract(an, alpha=alpha, solid=solid, hole_threshold=hole_threshold, region_threshold=region_threshold,
+                      thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
+        part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
+        status("checking the result")
+        val = validate(part)
+        write_mesh(part, output, kind)
+    spec = res.spectrum
+    out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
+              f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
+    out.print(f"{'planar' if res.planar else '3D'}        {res.n_simplices} {'triangles' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded)")
+    out.print(f"alpha     {res.alpha:.6g} {units.value} ({res.rule}; spectrum {spec['min']:.4g} .. {spec['max']:.4g}, median {spec['median']:.4g}, a radius in the cloud's units)")
+    out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
+    out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")
+    out.print(f"wrote     {output} ({kind})")
+    times = ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items())
+    out.print(f"time      {times}")
+    warn(res.warnings)
+    if not val.printable:
+        raise NotPrintable(
+            f"{output} was written as asked, but it is not printable ({', '.join(ch.name for ch in val.failed)}); "
+            "--alpha auto (or --solid) gives a closed solid"
+        )
+
+
+@app.command()
+@handle_errors
+def alphas(
+    cloud: Annotated[Path, typer.Argument(help="The point cloud.")],
+    preview: Annotated[Path | None, typer.Option(help="Write a PNG with the candidates side by side.")] = None,
+    max_points: Annotated[int | None, typer.Option(help="Keep at most this many points.")] = None,
+    voxel: Annotated[float | None, typer.Option(help="Keep one point per voxel of this size.")] = None,
+    units: Annotated[Units, typer.Option(help="Units of the cloud.")] = Units.mm,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """The alpha spectrum and what each candidate alpha gives, to choose by numbers or by eye."""
+    if preview is not None:
+        check_output_path(preview, inputs=[cloud])
+    c = read_cloud(cloud)
+    points, _ = prepare_points(c.points, max_points=max_points, voxel=voxel)
+    factor = to_mm_factor(units.value)
+    rows = []
+    meshes = []
+    with Status(quiet) as status:
+        an = analyse(points, progress=status)
+        spec = an.spec
+        candidates = [("auto", None), ("median", False), ("all-points", False), ("one-region", False),
+                      ("q0.75", False), ("q0.9", False), ("q0.95", False)]
+        for rule, solid in candidates:
+            status(f"alpha {rule}")
+            res = extract(an, alpha=rule, solid=solid)
+            part = Mesh(res.mesh.vertices * factor, res.mesh.faces, rule)
+            val = validate(part, self_intersections=False)
+            closed = val.count("boundary_edges") == 0 and val.count("non_manifold_edges") == 0
+            rows.append((rule, res.alpha, len(part.faces), val.metrics["shells"], closed, val.printable, val.metrics["volume_mm3"]))
+            meshes.append((f"{rule}  alpha {res.alpha:.3g}", part))
+    out.print(f"spectrum  min {spec.min:.6g}  median {spec.median:.6g}  max {spec.max:.6g}  ({units.value}, a radius; {len(spec.radii)} simplices)")
+    out.print(f"{'rule':<11} {'alpha':>11} {'faces':>9} {'shells':>7} {'watertight':>10} {'printable':>9} {'volume mm^3':>14}")
+    for rule, a, nf, sh, closed, ok, vol in rows:
+        out.print(f"{rule:<11} {a:>11.5g} {nf:>9} {sh:>7} {'yes' if closed else 'no':>10} {'yes' if ok else 'no':>9} {vol:>14.6g}")
+    if preview is not None:
+        _preview_sheet(meshes, preview)
+        out.print(f"wrote     {preview}")
+
+
+def _preview_sheet(meshes: list[tuple[str, Mesh]], path: Path) -> None:
+    from printprep.io.atomic import atomic_output
+    from printprep.report.pictures import picture_mesh, render_views
+
+    panels = [render_views(picture_mesh(m, 20000), views=("iso",), size_px=(360, 320), title=label) for label, m in meshes]
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    images = [plt.imread(io.BytesIO(p)) for p in panels]
+    cols = 4
+    rows = int(np.ceil(len(images) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(cols * 3.6, rows * 3.2), dpi=100)
+    for ax in np.ravel(axes):
+        ax.axis("off")
+    for ax, img in zip(np.ravel(axes), images, strict=False):
+        ax.imshow(img)
+    fig.tight_layout()
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)

@@ -1,0 +1,66 @@
+"""`printprep report` and `printprep batch`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from printprep.cli import app
+from printprep.cli._common import Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli.export import _job
+from printprep.errors import InputError
+from printprep.pipeline import run_job
+
+
+@app.command()
+@handle_errors
+def report(
+    input_: Annotated[Path, typer.Argument(metavar="INPUT", help="A mesh or a point cloud.")],
+    profile: Annotated[str, typer.Option(help=profile_option_help())],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The HTML report to write (the JSON goes beside it).")],
+    cloud: Annotated[Path | None, typer.Option(help="The scan the mesh came from, for the deviation check.")] = None,
+    units: Annotated[Units, typer.Option()] = Units.mm,
+    scale: Annotated[float, typer.Option()] = 1.0,
+    orient: Annotated[str, typer.Option()] = "as-is",
+    alpha: Annotated[str, typer.Option()] = "auto",
+    pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """A QA report (HTML + JSON) for a part on a printer; writes no print files."""
+    if output.suffix.lower() not in (".html", ".htm"):
+        raise InputError(f"{output}: the report is an .html file")
+    job = _job(input_, profile, output.parent if str(output.parent) else Path("."), units, scale, alpha, orient, False,
+               None, None, None, export=False, pictures=pictures, reference_cloud=cloud, report_path=output)
+    with Status(quiet) as status:
+        result = run_job(job, progress=status)
+    out.print(f"verdict   {result.verdict}")
+    for p in result.written:
+        out.print(f"wrote     {p}")
+    warn(result.warnings)
+
+
+@app.command()
+@handle_errors
+def batch(
+    folder: Annotated[Path, typer.Argument(help="A folder of clouds and meshes.")],
+    profile: Annotated[str, typer.Option(help=profile_option_help())],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (created if missing).")],
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Parallel processes.")] = 2,
+    units: Annotated[Units, typer.Option()] = Units.mm,
+    pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+) -> None:
+    """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV."""
+    from printprep.batch import run_batch
+
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a folder")
+    if not output.exists() and output.parent.is_dir():
+        output.mkdir()
+    summary = run_batch(folder, profile=profile, out_dir=output, jobs=jobs, units=units.value, pictures=pictures, quiet=quiet)
+    ok = sum(1 for r in summary["rows"] if r["status"] == "printable")
+    out.print(f"{len(summary['rows'])} files: {ok} printable, {len(summary['rows']) - ok} not or failed")
+    out.print(f"wrote     {summary['html']}")
+    out.print(f"wrote     {summary['csv']}")

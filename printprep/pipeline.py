@@ -1,0 +1,177 @@
+"""The whole job, shared by `printprep run` and `printprep batch`:
+
+read -> mesh (clouds, auto alpha) -> repair (only where needed) -> validate ->
+place on the printer's bed -> write the profile's formats -> QA report.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from printprep.errors import InputError
+from printprep.export import not_fitting_message, prepare, write_outputs
+from printprep.io import Cloud, check_output_path, read_input
+from printprep.mca import MCAResult, mesh_cloud, prepare_points
+from printprep.mesh import Mesh
+from printprep.profiles import PrinterProfile
+from printprep.repair import RepairReport, repair
+from printprep.units import to_mm_factor
+from printprep.validate import Validation, validate
+
+__all__ = ["Job", "JobResult", "load_part", "run_job"]
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class Job:
+    input: Path
+    profile: PrinterProfile
+    out_dir: Path
+    units: str = "mm"
+    scale: float = 1.0
+    alpha: str = "auto"
+    max_points: int | None = None
+    voxel: float | None = None
+    thickness: float | None = None
+    orientation: str = "as-is"
+    scale_to_fit: bool = False
+    report: bool = True
+    pictures: bool = True
+    export: bool = True
+    reference_cloud: Path | None = None
+    report_path: Path | None = None
+    command: str = ""
+
+
+@dataclass
+class JobResult:
+    job: Job
+    mesh: Mesh
+    cloud: Cloud | None
+    mca: MCAResult | None
+    repair: RepairReport | None
+    validation: Validation
+    placement: Any
+    written: list[Path] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    input_info: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def printable(self) -> bool:
+        return self.validation.printable and self.placement.fits
+
+    @property
+    def verdict(self) -> str:
+        if not self.validation.printable:
+            return "not printable: " + ", ".join(c.name for c in self.validation.failed)
+        if not self.placement.fits:
+            return "does not fit: " + not_fitting_message(self.placement, self.job.profile)
+        return "printable"
+
+
+def load_part(
+    path: Path,
+    *,
+    units: str = "mm",
+    scale: float = 1.0,
+    alpha: str = "auto",
+    max_points: int | None = None,
+    voxel: float | None = None,
+    thickness: float | None = None,
+    progress: Progress | None = None,
+) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
+    """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings)."""
+    if not np.isfinite(scale) or scale <= 0:
+        raise InputError(f"--scale {scale:g} must be a positive number")
+    factor = to_mm_factor(units) * scale
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    mesh, cloud, fmt = read_input(path)
+    timings["load"] = time.perf_counter() - t
+    info: dict[str, Any] = {"file": str(path), "format": fmt, "units": units, "scale": scale, "kind": "mesh" if mesh else "cloud"}
+    mca = None
+    if cloud is not None:
+        points, thin = prepare_points(cloud.points, max_points=max_points, voxel=voxel)
+        info.update(points_in_file=cloud.n_read, points=len(cloud.points), nan_rows_dropped=cloud.n_nonfinite,
+                    duplicates_merged=cloud.n_duplicates, thinning=thin, bounds=cloud.bounds.tolist(),
+                    organized=cloud.organized)
+        mca = mesh_cloud(points, alpha=alpha, thickness=thickness / factor if thickness else None, progress=progress, name=path.stem)
+        timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
+        mesh = mca.mesh
+    assert mesh is not None
+    if cloud is None:
+        info.update(vertices=len(mesh.vertices), faces=len(mesh.faces), bounds=mesh.bounds.tolist(), reader_warnings=list(mesh.warnings))
+    mesh = Mesh(mesh.vertices * factor, mesh.faces, mesh.name or path.stem, list(mesh.warnings))
+    return mesh, cloud, mca, info, timings
+
+
+def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
+    """Run the whole job; raises only for bad input or a failed backend (verdicts are in the result)."""
+    say = progress or (lambda _: None)
+    if not job.out_dir.is_dir():
+        raise InputError(f"{job.out_dir}: output folder does not exist")
+    check_output_path(job.out_dir / f"{job.input.stem}.json", inputs=[job.input])
+    if job.report_path is not None:
+        check_output_path(job.report_path, inputs=[job.input] + ([job.reference_cloud] if job.reference_cloud else []))
+    say(f"reading {job.input.name}")
+    mesh, cloud, mca, info, timings = load_part(
+        job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
+        voxel=job.voxel, thickness=job.thickness, progress=say,
+    )
+    warnings = list(mca.warnings) if mca else list(mesh.warnings)
+    t = time.perf_counter()
+    say("validating")
+    val = validate(mesh)
+    rep = None
+    timings["validate"] = time.perf_counter() - t
+    if not val.printable:
+        t = time.perf_counter()
+        mesh, rep = repair(mesh, progress=say)
+        val = rep.after
+        timings["repair"] = time.perf_counter() - t
+    t = time.perf_counter()
+    placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+    result = JobResult(job, placed, cloud, mca, rep, val, placement, timings=timings, input_info=info, warnings=warnings)
+    written: list[Path] = []
+    if result.printable and job.export:
+        say("writing print files")
+        written = write_outputs(placed, job.profile, job.out_dir, stem=job.input.stem, sidecar=sidecar(result))
+    timings["export"] = time.perf_counter() - t
+    result.written = written
+    if job.report:
+        from printprep.report import write_report
+
+        t = time.perf_counter()
+        say("writing the QA report")
+        html = job.report_path or job.out_dir / f"{job.input.stem}.report.html"
+        result.written += write_report(result, html, pictures=job.pictures)
+        timings["report"] = time.perf_counter() - t
+    return result
+
+
+def sidecar(result: JobResult) -> dict[str, Any]:
+    """The JSON that travels next to the print files."""
+    m = result.validation.metrics
+    volume_cm3 = m["volume_mm3"] / 1000.0
+    prof = result.job.profile
+    return {
+        "profile": prof.id,
+        "printer": prof.name,
+        "transform": result.placement.transform,
+        "origin": prof.origin,
+        "volume_mm3": m["volume_mm3"],
+        "bbox_mm": result.placement.bounds_mm,
+        "mass_g": volume_cm3 * prof.density_g_cm3,
+        "material": prof.material_name,
+        "verdict": result.verdict,
+        "printable": result.printable,
+        "alpha": None if result.mca is None else {"rule": result.mca.rule, "value": result.mca.alpha, "units": result.job.units},
+    }

@@ -1,0 +1,204 @@
+"""The QA report: the same content as JSON (versioned schema) and as one self-contained HTML page."""
+
+from __future__ import annotations
+
+import base64
+import json
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from printprep import library_versions
+from printprep.analysis import deviation, overhang, thickness
+from printprep.io.atomic import atomic_output
+from printprep.report.html import render_html
+from printprep.report.pictures import picture_mesh, render_views
+
+if TYPE_CHECKING:  # pragma: no cover
+    from printprep.pipeline import JobResult
+
+__all__ = ["build_report", "write_report", "REPORT_SCHEMA", "EXPLAIN"]
+
+REPORT_SCHEMA = "printprep.report/1"
+
+EXPLAIN = {
+    "manifold3d": ("The mesh is not a valid closed solid for a slicer (or it is inside out).", "Run printprep repair, or mesh the scan again with --alpha auto."),
+    "boundary_edges": ("The surface has holes: a slicer cannot tell inside from outside there.", "printprep repair closes holes up to --max-hole-edges edges."),
+    "non_manifold_edges": ("Some edges are shared by more than two faces (surfaces glued edge to edge).", "printprep repair removes the extra faces."),
+    "non_manifold_vertices": ("Some vertices pinch two parts of the surface together.", "printprep repair splits them."),
+    "winding": ("Neighbouring faces disagree about which side is outside.", "printprep repair re-orients the faces coherently."),
+    "normals_outward": ("A closed shell is inside out: slicers would treat it as a hole.", "printprep repair flips it."),
+    "degenerate_faces": ("Faces with no area (collapsed to a line or a point).", "printprep repair removes them."),
+    "duplicate_faces": ("The same face is stored more than once.", "printprep repair removes the copies."),
+    "self_intersections": ("Parts of the surface pass through each other.", "Overlapping closed shells are united by printprep repair; otherwise use printprep repair --wrap."),
+}
+
+
+def _face_values_from_points(pic_centroids: np.ndarray, points: np.ndarray, values: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(values)
+    if not ok.any():
+        return np.full(len(pic_centroids), np.nan)
+    _, idx = cKDTree(points[ok]).query(pic_centroids)
+    return values[ok][idx]
+
+
+def build_report(result: JobResult, *, pictures: bool = True) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """(report dict, pictures name -> PNG bytes)."""
+    t0 = time.perf_counter()
+    job, prof, mesh = result.job, result.job.profile, result.mesh
+    val = result.validation
+    m = val.metrics
+    vol = m["volume_mm3"]
+    filament_area = np.pi * (prof.filament_diameter_mm / 2) ** 2
+    over = overhang(mesh, angle_deg=prof.overhang_angle_deg, bed_tolerance_mm=prof.default_layer_height_mm)
+    thick = thickness(mesh, min_wall_mm=prof.min_wall_mm) if val.printable else None
+    cloud_pts = _reference_points(result)
+    dev = deviation(mesh, cloud_pts, tolerance_mm=max(prof.nozzle_mm / 2, 0.05)) if cloud_pts is not None else None
+    report: dict[str, Any] = {
+        "schema": REPORT_SCHEMA,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "command": job.command or " ".join(sys.argv),
+        "versions": library_versions(),
+        "input": result.input_info,
+        "meshing": _meshing(result),
+        "verdict": {
+            "printable": result.printable,
+            "summary": result.verdict,
+            "problems": [
+                {"check": c.name, "count": c.count, "detail": c.detail, "meaning": EXPLAIN[c.name][0], "what_to_do": EXPLAIN[c.name][1]}
+                for c in val.failed
+            ],
+            "warnings": result.warnings,
+        },
+        "topology": {
+            "before_repair": _counts(result.repair.before if result.repair else val),
+            "after_repair": _counts(val),
+            "repair_steps": [s.__dict__ for s in result.repair.steps] if result.repair else [],
+        },
+        "geometry": {
+            "volume_mm3": vol,
+            "volume_cm3": vol / 1000.0,
+            "area_mm2": m["area_mm2"],
+            "bbox_min_mm": m["bbox_min_mm"],
+            "bbox_max_mm": m["bbox_max_mm"],
+            "size_mm": m["size_mm"],
+            "center_of_mass_mm": m["center_of_mass_mm"],
+            "shells": val.shells,
+            "genus": m["genus"],
+            "euler_characteristic": m["euler_characteristic"],
+        },
+        "printability": {
+            "profile": prof.id,
+            "printer": prof.name,
+            "fits": result.placement.fits,
+            "placement": result.placement.to_dict(),
+            "min_wall_mm": prof.min_wall_mm,
+            "thin_walls": None if thick is None else {k: v for k, v in thick.items() if k not in ("points", "thickness_mm")},
+            "overhang": {k: v for k, v in over.items() if k != "per_face"},
+            "material": prof.material_name,
+            "mass_g": vol / 1000.0 * prof.density_g_cm3,
+            "filament_length_m": vol / filament_area / 1000.0,
+        },
+        "fidelity": None if dev is None else {k: v for k, v in dev.items() if k not in ("points", "distance_mm")},
+        "files": [p.name for p in result.written],
+        "timings_s": dict(result.timings),
+    }
+    pngs: dict[str, bytes] = {}
+    if pictures:
+        pngs = _pictures(result, over, thick, dev)
+    report["timings_s"]["report"] = time.perf_counter() - t0
+    report["pictures"] = sorted(pngs)
+    return report, pngs
+
+
+def _reference_points(result: JobResult) -> np.ndarray | None:
+    from printprep.io import read_cloud
+    from printprep.units import to_mm_factor
+
+    job = result.job
+    factor = to_mm_factor(job.units) * job.scale
+    if job.reference_cloud is not None:
+        pts = read_cloud(job.reference_cloud).points * factor
+    elif result.cloud is not None:
+        pts = result.cloud.points * factor
+    else:
+        return None
+    total = np.asarray(result.placement.transform)
+    return pts @ total[:3, :3].T + total[:3, 3]
+
+
+def _meshing(result: JobResult) -> dict[str, Any] | None:
+    mca = result.mca
+    if mca is None:
+        return None
+    return {
+        "rule": mca.rule,
+        "alpha": mca.alpha,
+        "alpha_units": f"{result.job.units} (a radius in the cloud's units)",
+        "solid": mca.solid_rule,
+        "planar": mca.planar,
+        "spectrum": mca.spectrum,
+        "spacing": mca.spacing,
+        "points": mca.n_points,
+        "simplices": mca.n_simplices,
+        "flat_simplices": mca.n_flat,
+        "stats": {k: v for k, v in mca.stats.items() if k != "ladder"},
+        "ladder": mca.stats.get("ladder"),
+        "timings_s": mca.timings,
+    }
+
+
+def _counts(val: Any) -> dict[str, Any]:
+    out = {c.name: c.count for c in val.checks}
+    out.update(shells=val.metrics["shells"], faces=val.metrics["faces"], volume_mm3=val.metrics["volume_mm3"], printable=val.printable)
+    return out
+
+
+def _pictures(result: JobResult, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
+    prof, mesh = result.job.profile, result.mesh
+    pic = picture_mesh(mesh)
+    centroids = pic.vertices[pic.faces].mean(axis=1)
+    out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
+    if len(pic.faces) == len(mesh.faces):
+        over_faces = over["per_face"].astype(float)
+    else:
+        src = mesh.vertices[mesh.faces].mean(axis=1)
+        over_faces = _face_values_from_points(centroids, src, over["per_face"].astype(float))
+    out["overhang"] = render_views(pic, profile=prof, face_values=over_faces, cmap="coolwarm", vmin=0, vmax=1,
+                                   label=f"needs support (> {prof.overhang_angle_deg:g} deg)", title="overhangs (red)")
+    if thick is not None:
+        values = _face_values_from_points(centroids, thick["points"], thick["thickness_mm"])
+        out["thickness"] = render_views(pic, profile=prof, face_values=values, cmap="RdYlGn", vmin=0, vmax=2 * prof.min_wall_mm,
+                                        label="wall thickness (mm)", title=f"wall thickness (red: under {prof.min_wall_mm:g} mm)")
+    if dev is not None:
+        values = _face_values_from_points(centroids, dev["points"], dev["distance_mm"])
+        out["deviation"] = render_views(pic, profile=prof, face_values=values, cmap="magma_r", vmin=0,
+                                        vmax=max(dev["p95_mm"], 1e-9), label="distance to scan (mm)", title="deviation from the scan")
+    return out
+
+
+def write_report(result: JobResult, html_path: Path, *, pictures: bool = True) -> list[Path]:
+    """Write ``<name>.html`` (images embedded) and ``<name>.json`` beside it, atomically."""
+    html_path = Path(html_path)
+    report, pngs = build_report(result, pictures=pictures)
+    json_path = html_path.with_suffix(".json")
+    with atomic_output(json_path) as tmp:
+        tmp.write_text(json.dumps(report, indent=2, default=_default))
+    embedded = {k: base64.b64encode(v).decode("ascii") for k, v in pngs.items()}
+    with atomic_output(html_path) as tmp:
+        tmp.write_text(render_html(report, embedded), encoding="utf-8")
+    return [html_path, json_path]
+
+
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(type(obj).__name__)

@@ -1,0 +1,134 @@
+"""Pictures of a part: orthographic views drawn with matplotlib, the printer's bed outline under it.
+
+mplot3d is far too slow for tens of thousands of faces, so the views are projected
+here (rotate, cull back faces, sort by depth) and drawn as one 2D PolyCollection
+per view. Only the picture's copy of a large mesh is decimated (PyMeshLab quadric
+edge collapse), so a 1M-face part renders in a few seconds.
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+
+from printprep import backend
+from printprep.mesh import Mesh, face_normals
+
+__all__ = ["render_views", "picture_mesh", "VIEWS", "FIGURE_PX", "THUMB_PX"]
+
+MAX_PICTURE_FACES = 40_000
+DPI = 100
+FIGURE_PX = (1400, 380)
+THUMB_PX = (240, 200)
+
+
+def _view(azimuth: float, elevation: float) -> np.ndarray:
+    """Rows: screen x, screen y, towards the viewer."""
+    a, e = np.radians(azimuth), np.radians(elevation)
+    towards = np.array([np.cos(e) * np.sin(a), -np.cos(e) * np.cos(a), np.sin(e)])
+    right = np.array([np.cos(a), np.sin(a), 0.0])
+    up = np.cross(towards, right)
+    return np.array([right, up, towards])
+
+
+VIEWS = {
+    "iso": _view(-35, 30),
+    "front": _view(0, 0),
+    "side": _view(90, 0),
+    "top": _view(0, 90),
+}
+
+
+def _decimate(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+    ms = Mesh(v, f).to_meshset()
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=False, autoclean=True)
+    m = ms.current_mesh()
+    return m.vertex_matrix(), m.face_matrix()
+
+
+def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES) -> Mesh:
+    """The mesh itself, or a decimated copy for drawing when it has more than ``max_faces`` faces."""
+    if len(mesh.faces) <= max_faces:
+        return mesh
+    try:
+        v, f = backend.isolated("picture decimation", _decimate, mesh.vertices, mesh.faces, max_faces)
+        return Mesh(v, f, mesh.name)
+    except Exception:  # noqa: BLE001 - a picture must not fail the job: draw a face subset instead
+        keep = np.random.default_rng(0).choice(len(mesh.faces), max_faces, replace=False)
+        return Mesh(mesh.vertices, mesh.faces[keep], mesh.name)
+
+
+def _bed_outline(profile: Any, origin_shift: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    area = np.asarray(profile.printable_area_mm, float) - origin_shift
+    excl = [np.asarray(e, float) - origin_shift for e in profile.excluded_areas_mm]
+    return area, excl
+
+
+def render_views(
+    mesh: Mesh,
+    *,
+    profile: Any = None,
+    face_values: np.ndarray | None = None,
+    cmap: str = "viridis",
+    vmin: float | None = None,
+    vmax: float | None = None,
+    label: str = "",
+    views: tuple[str, ...] = ("iso", "front", "side", "top"),
+    size_px: tuple[int, int] = FIGURE_PX,
+    title: str = "",
+) -> bytes:
+    """A PNG with one panel per view; faces shaded, or coloured by ``face_values`` (m,)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+
+    fig, axes = plt.subplots(1, len(views), figsize=(size_px[0] / DPI, size_px[1] / DPI), dpi=DPI)
+    axes = np.atleast_1d(axes)
+    normals = face_normals(mesh.vertices, mesh.faces)
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    unit = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    colormap = plt.get_cmap(cmap)
+    if face_values is not None:
+        vals = np.asarray(face_values, float)
+        lo = np.nanmin(vals) if vmin is None else vmin
+        hi = np.nanmax(vals) if vmax is None else vmax
+        norm = matplotlib.colors.Normalize(vmin=lo, vmax=hi if hi > lo else lo + 1)
+        base = colormap(norm(np.nan_to_num(vals, nan=lo)))[:, :3]
+    else:
+        base = np.tile(np.array([0.55, 0.66, 0.80]), (len(mesh.faces), 1))
+    shift = profile.bed_centre if profile is not None and profile.origin == "center" else np.zeros(2)
+    for ax, name in zip(axes, views, strict=True):
+        r = VIEWS[name]
+        pv = mesh.vertices @ r.T
+        facing = unit @ r[2]
+        keep = facing > 0
+        tri = pv[mesh.faces[keep]]
+        order = np.argsort(tri[:, :, 2].mean(axis=1))
+        shade = (0.35 + 0.65 * np.clip(facing[keep], 0, 1))[:, None]
+        colours = np.clip(base[keep] * shade, 0, 1)[order]
+        if profile is not None:
+            area, excl = _bed_outline(profile, shift)
+            ring = np.column_stack([area, np.zeros(len(area))]) @ r.T
+            ax.fill(ring[:, 0], ring[:, 1], color="#eeeeee", zorder=0, lw=0)
+            ax.plot(np.append(ring[:, 0], ring[0, 0]), np.append(ring[:, 1], ring[0, 1]), color="#888888", lw=0.8, zorder=1)
+            for ex in excl:
+                er = np.column_stack([ex, np.zeros(len(ex))]) @ r.T
+                ax.fill(er[:, 0], er[:, 1], color="#f4b0b0", zorder=1, lw=0)
+        ax.add_collection(PolyCollection(tri[order][:, :, :2], facecolors=colours, edgecolors="none", zorder=2, antialiased=False))
+        ax.autoscale_view()
+        ax.set_aspect("equal")
+        ax.set_title(name, fontsize=9)
+        ax.axis("off")
+    if face_values is not None:
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=colormap)
+        fig.colorbar(sm, ax=list(axes), fraction=0.015, pad=0.01, label=label)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    plt.close(fig)
+    return buf.getvalue()
