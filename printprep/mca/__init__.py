@@ -34,6 +34,7 @@ __all__ = ["MCAResult", "mesh_cloud", "prepare_points", "PLANAR_TOLERANCE", "REG
 PLANAR_TOLERANCE = 1e-4  # thickness / bounding-box diagonal below which a cloud is planar
 REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
 MIN_POINTS = 4
+BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large holes were bridged
 
 Progress = Callable[[str], None]
 
@@ -264,6 +265,12 @@ def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[s
         warnings.append(
             "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
             "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
+        )
+    elif extra and extra.get("multiple_of_spacing", 0) > BRIDGING_MULTIPLE:
+        warnings.append(
+            f"the cloud only sealed at alpha = {extra['multiple_of_spacing']:.0f} x the point spacing: it has holes much larger "
+            "than its sampling (an unscanned base or side), and the solid bridges them and concavities with large flat "
+            "faces; check the deviation in the report, or choose a smaller alpha with 'printprep alphas' and --solid"
         )
     elif missed > 0.01 * n:
         warnings.append(
