@@ -48,6 +48,7 @@ class MCAResult:
     """
 
     mesh: Mesh
+    point_index: np.ndarray
     rule: str
     alpha: float
     solid_rule: bool
@@ -213,18 +214,19 @@ def extract(
 
     t = time.perf_counter()
     facets = S.boundary_facets(tri, mask)
-    vertices, faces = points, facets
+    moved = _perturbed(an)
+    vertices, faces = moved, facets
     if tri.dim == 2:
         faces = sheet_faces(tri.simplices, tri.coords, mask)
         if thickness is not None:
             if thickness <= 0 or not np.isfinite(thickness):
                 raise InputError(f"--thickness {thickness:g} must be a positive length")
-            vertices, faces = extrude(points, faces, facets, np.cross(an.axes[0], an.axes[1]), thickness)
+            vertices, faces = extrude(moved, faces, facets, np.cross(an.axes[0], an.axes[1]), thickness)
         else:
             warnings.append(
                 "the cloud is planar: the result is a flat sheet with no volume; give --thickness to extrude it into a printable plate"
             )
-    mesh = _compact(vertices, faces, name)
+    mesh, index = _compact(vertices, faces, name)
     timings["boundary"] = time.perf_counter() - t
     if len(mesh.faces) == 0:
         raise InputError(
@@ -244,6 +246,7 @@ def extract(
         _explain_open_scan(stats, warnings, extra, len(points))
     return MCAResult(
         mesh=mesh,
+        point_index=index,
         rule=rule_name,
         alpha=value,
         solid_rule=solid_rule,
@@ -279,6 +282,18 @@ def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[s
         )
 
 
-def _compact(vertices: np.ndarray, faces: np.ndarray, name: str) -> Mesh:
+def _perturbed(an: Analysis) -> np.ndarray:
+    """(n, 3) the points as the triangulation saw them (within 1e-10 of the cloud's extent):
+    the surface is then exactly the boundary of a valid triangulation, never self-intersecting."""
+    tri = an.tri
+    if tri.dim == 3:
+        return tri.coords * tri.scale + tri.centre
+    exact = (an.points - tri.centre) / tri.scale @ an.axes[:2].T
+    return an.points + ((tri.coords - exact) * tri.scale) @ an.axes[:2]
+
+
+def _compact(vertices: np.ndarray, faces: np.ndarray, name: str) -> tuple[Mesh, np.ndarray]:
+    """The mesh of the used vertices, and for each the index of the input vertex it came from."""
     used, inverse = np.unique(faces.ravel(), return_inverse=True)
-    return Mesh(vertices[used], inverse.reshape(-1, 3) if faces.size else np.zeros((0, 3), np.int64), name)
+    faces = inverse.reshape(-1, 3) if faces.size else np.zeros((0, 3), np.int64)
+    return Mesh(vertices[used], faces, name), used

@@ -21,7 +21,9 @@ FACET_OTHERS = {
     2: np.array([[1, 2], [0, 2], [0, 1]]),
     3: np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]),
 }
-FLAT_TOLERANCE = 1e-10  # |det| below this x (longest edge)^dim: a flat simplex
+FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
+PERTURBATION = 1e-10  # x the cloud's half-extent, see ``triangulate``
+PERTURBATION_SEED = 20240516
 
 
 @dataclass
@@ -31,7 +33,8 @@ class Triangulation:
     Attributes
     ----------
     dim : 2 or 3
-    coords : (n, dim) float64, normalised coordinates Qhull saw (unit scale)
+    coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates Qhull saw
+    centre : (3,) float64, and ``points()`` gives the perturbed points in cloud units
     scale : float, cloud units per normalised unit
     simplices : (t, dim + 1) int64
     neighbors : (t, dim + 1) int64, -1 across the convex hull
@@ -42,6 +45,7 @@ class Triangulation:
 
     dim: int
     coords: np.ndarray
+    centre: np.ndarray
     scale: float
     simplices: np.ndarray
     neighbors: np.ndarray
@@ -80,21 +84,26 @@ def triangulate(points: np.ndarray, *, planar: bool, frame: tuple[np.ndarray, np
     coords = (points - centre) / scale
     if planar:
         assert frame is not None
-        coords = coords @ frame[1][:2].T
+        coords = ((points - centre) / scale) @ frame[1][:2].T
     dim = coords.shape[1]
+    # Symbolic-perturbation stand-in: every coordinate moves by at most PERTURBATION of
+    # the cloud's half-extent (far below float32, 6e-8) before Qhull sees it. Exactly
+    # coplanar and cospherical points (flat CAD faces, samples of one triangle, grids)
+    # otherwise make Qhull merge facets, 50x slower on a sampled cube (73 s against
+    # 1.5 s at 50k points); Qhull's own joggle (QJ) is as fast but hides its perturbed
+    # points, so inverted tetrahedra in the true coordinates made crossing faces. Here
+    # every later step uses the same perturbed coordinates: one valid triangulation.
+    rng = np.random.default_rng(PERTURBATION_SEED)
+    coords = coords + rng.uniform(-PERTURBATION, PERTURBATION, coords.shape)
     try:
-        # Joggled input (QJ): a Delaunay triangulation of the points perturbed far below
-        # float precision. Without it Qhull merges the coplanar facets of flat parts and
-        # cospherical grids, 50x slower on a sampled cube (73 s against 1.4 s at 50k
-        # points), and leaves more flat simplices; the vertices stay the input points.
-        tri = Delaunay(coords, qhull_options="QJ")
+        tri = Delaunay(coords)
     except QhullError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "QhullError"
         raise BackendError(f"Qhull could not triangulate the cloud ({first})") from exc
     simplices = tri.simplices.astype(np.int64)
     neighbors = tri.neighbors.astype(np.int64)
     radius, size, flat = _circumradii(coords, simplices)
-    return Triangulation(dim, coords, scale, simplices, neighbors, radius * scale, size * scale**dim, flat)
+    return Triangulation(dim, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat)
 
 
 def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

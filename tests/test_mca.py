@@ -1,0 +1,158 @@
+"""The MCA: the paper's rule exactly, and the auto solid against ground truth on real meshes."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from trimesh.proximity import closest_point
+
+from printprep.errors import InputError
+from printprep.mca import analyse, extract, mesh_cloud
+from printprep.mca.delaunay import _circumradii, facet_radius
+from printprep.validate import validate
+
+from conftest import CLOUDS, sphere_points, surface_sample
+
+
+def test_circumradius_of_known_simplices() -> None:
+    tet = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)  # regular, circumradius sqrt(3)
+    radius, size, flat = _circumradii(tet, np.array([[0, 1, 2, 3]]))
+    assert radius[0] == pytest.approx(np.sqrt(3)) and size[0] == pytest.approx(8 / 3) and not flat[0]
+    tri = np.array([[0, 0], [2, 0], [0, 2]], float)  # right triangle: half the hypotenuse
+    radius, _, _ = _circumradii(tri, np.array([[0, 1, 2]]))
+    assert radius[0] == pytest.approx(np.sqrt(2))
+    assert facet_radius(np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0]], float), np.array([[0, 1, 2]]))[0] == pytest.approx(np.sqrt(2))
+    flat_tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    radius, _, flat = _circumradii(flat_tet, np.array([[0, 1, 2, 3]]))
+    assert flat[0] and np.isinf(radius[0])
+
+
+def test_paper_rule_is_the_faces_used_once() -> None:
+    """--alpha median --paper: keep tets with radius <= median, drop the faces two kept tets share."""
+    pts = np.random.default_rng(3).random((300, 3))
+    an = analyse(pts)
+    res = extract(an, alpha="median")
+    assert res.alpha == pytest.approx(np.median(an.tri.radius[~an.tri.flat]))
+    kept = an.tri.simplices[an.tri.radius <= res.alpha]
+    faces = Counter()
+    for t in kept:  # the paper's step 4-5, written plainly as a reference
+        for j in range(4):
+            faces[tuple(sorted(np.delete(t, j)))] += 1
+    expected = {f for f, c in faces.items() if c == 1}
+    got = {tuple(sorted(face)) for face in res.point_index[res.mesh.faces].tolist()}
+    assert got == expected
+    np.testing.assert_allclose(res.mesh.vertices, pts[res.point_index], atol=1e-9)  # the input points
+    # every face outward: positive volume contribution overall
+    assert res.mesh.volume == pytest.approx(float(an.tri.size[an.tri.radius <= res.alpha].sum()), rel=1e-9)
+
+
+def test_alpha_outside_the_spectrum_names_the_range() -> None:
+    an = analyse(sphere_points(500))
+    with pytest.raises(InputError, match=r"outside the spectrum \["):
+        extract(an, alpha=1e9)
+    for bad in ("-1", "nan", "abc", "q1.5"):
+        with pytest.raises(InputError):
+            extract(an, alpha=bad)
+
+
+def test_critical_alphas_ordered() -> None:
+    an = analyse(sphere_points(800))
+    a_all = extract(an, alpha="all-points").alpha
+    a_one = extract(an, alpha="one-region").alpha
+    assert an.spec.min <= a_all <= a_one <= an.spec.max
+
+
+def _check_solid(res, truth, pts, *, volume_rel: float) -> tuple[float, float]:
+    val = validate(res.mesh)
+    assert val.printable, [c.detail for c in val.failed]
+    assert val.metrics["shells"] == 1
+    man = res.mesh.to_manifold()
+    assert man.status().name == "NoError" and man.volume() > 0
+    assert res.mesh.volume == pytest.approx(truth.volume, rel=volume_rel)
+    out = res.mesh.to_trimesh()
+    import trimesh
+
+    sample, _ = trimesh.sample.sample_surface(out, 10_000, seed=5)
+    _, d_surface, _ = closest_point(truth, sample)
+    _, d_points, _ = closest_point(out, pts[:: max(1, len(pts) // 10_000)])
+    return float(np.percentile(d_surface, 99) / truth.scale), float(d_points.max() / truth.scale)
+
+
+def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
+    pts, truth = spot_20k
+    res = mesh_cloud(pts)
+    assert res.rule == "auto" and res.solid_rule
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
+    assert p99 < 0.004  # 99% of the surface within 0.4% of the diagonal
+
+
+def test_auto_spot_with_noise() -> None:
+    pts, truth = surface_sample("c3d_spot.obj", 20_000, noise=0.0002)
+    _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+
+
+def test_auto_cube_volume() -> None:
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's engraved letters (p99 1.2% of the diagonal)")
+def test_auto_cube_surface_follows_engraving() -> None:
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+    assert p99 < 0.004
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: a few points in concave creases lie up to ~1% of the diagonal inside the solid")
+def test_auto_spot_every_point_near_surface(spot_20k) -> None:
+    pts, truth = spot_20k
+    _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+    assert worst < 0.005
+
+
+def test_open_scan_is_explained() -> None:
+    from printprep.io import read_cloud
+
+    res = mesh_cloud(read_cloud(CLOUDS / "pcl_milk.pcd").points)
+    assert res.warnings and "open scan" in res.warnings[0]
+    assert validate(res.mesh).printable  # whatever it says, what it writes is closed
+
+
+def test_planar_cloud_sheet_and_plate() -> None:
+    rng = np.random.default_rng(0)
+    xy = rng.random((3000, 2)) * [40, 20]
+    pts = np.column_stack([xy, np.full(len(xy), 5.0)])
+    sheet = mesh_cloud(pts)
+    assert sheet.planar and "flat sheet" in sheet.warnings[0]
+    plate = mesh_cloud(pts, thickness=2.0)
+    val = validate(plate.mesh)
+    assert val.printable
+    assert plate.mesh.volume == pytest.approx(sheet.mesh.area * 2.0, rel=1e-6)
+    from scipy.spatial import ConvexHull
+
+    assert plate.mesh.volume == pytest.approx(ConvexHull(xy).volume * 2.0, rel=0.05)  # the sample's own outline
+
+
+@pytest.mark.parametrize(
+    ("pts", "match"),
+    [
+        (np.zeros((3, 3)) + np.arange(3)[:, None], "3 distinct points"),
+        (np.ones((50, 3)), "identical"),
+        (np.outer(np.arange(50.0), [1, 2, 3]), "one line"),
+    ],
+)
+def test_degenerate_clouds(pts: np.ndarray, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        mesh_cloud(pts)
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1e12])
+def test_extreme_scales_mesh_the_same(scale: float) -> None:
+    pts = sphere_points(1500)
+    ref = mesh_cloud(pts)
+    res = mesh_cloud(pts * scale + 3 * scale)
+    assert len(res.mesh.faces) == len(ref.mesh.faces)
+    assert res.alpha == pytest.approx(ref.alpha * scale, rel=1e-6)
+    assert res.mesh.volume == pytest.approx(ref.mesh.volume * scale**3, rel=1e-6)
