@@ -38,6 +38,9 @@ def _guard(mesh: Mesh, step: str) -> None:
 
 
 def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    import faulthandler
+
+    faulthandler.disable()  # a crash here is reported by the parent, not dumped to the terminal
     try:
         result = ("ok", func(*args))
     except BaseException as exc:  # report everything to the parent

@@ -7,7 +7,6 @@ writes the profile's preferred formats and a JSON sidecar, atomically.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from scipy.spatial import ConvexHull, QhullError
 from printprep.errors import InputError, NotPrintable
 from printprep.io.atomic import atomic_output
 from printprep.io.meshes import write_mesh
+from printprep.jsonio import dumps
 from printprep.mesh import Mesh
 from printprep.profiles import PrinterProfile
 
@@ -241,17 +241,9 @@ def write_outputs(
     side = folder / f"{stem}.json"
     payload = {"schema": SIDECAR_SCHEMA, **sidecar, "files": [p.name for p in written]}
     with atomic_output(side) as tmp:
-        tmp.write_text(json.dumps(payload, indent=2, default=_json_default))
+        tmp.write_text(dumps(payload))
     written.append(side)
     return written
-
-
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(type(obj).__name__)
 
 
 def ensure_fits(pl: Placement, profile: PrinterProfile) -> None:

@@ -139,6 +139,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         timings["repair"] = time.perf_counter() - t
     t = time.perf_counter()
     placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+    _move_metrics(val, placed, np.asarray(placement.transform))
     result = JobResult(job, placed, cloud, mca, rep, val, placement, timings=timings, input_info=info, warnings=warnings)
     written: list[Path] = []
     if result.printable and job.export:
@@ -155,6 +156,20 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         result.written += write_report(result, html, pictures=job.pictures)
         timings["report"] = time.perf_counter() - t
     return result
+
+
+def _move_metrics(val: Validation, placed: Mesh, transform: np.ndarray) -> None:
+    """The geometry of the part as placed on the bed (what the written files hold)."""
+    m = val.metrics
+    b = placed.bounds
+    m["bbox_min_mm"], m["bbox_max_mm"], m["size_mm"] = b[0].tolist(), b[1].tolist(), (b[1] - b[0]).tolist()
+    m["center_of_mass_mm"] = (transform[:3, :3] @ np.asarray(m["center_of_mass_mm"]) + transform[:3, 3]).tolist()
+    scale3 = abs(np.linalg.det(transform[:3, :3]))
+    for key in ("volume_mm3", "manifold_volume_mm3"):
+        m[key] = m[key] * scale3
+    m["area_mm2"] = placed.area
+    for shell in val.shells:
+        shell["volume_mm3"] *= scale3
 
 
 def sidecar(result: JobResult) -> dict[str, Any]:

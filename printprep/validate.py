@@ -176,7 +176,7 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     ]
     metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)
     shells = [
-        {"index": i, "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
+        {"index": int(i), "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
         for i in np.argsort(-np.abs(shell_vol))[:50]
     ]
     return Validation(checks, metrics, shells)

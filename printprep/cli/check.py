@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
@@ -13,6 +12,7 @@ from printprep.cli._common import Status, Units, handle_errors, out, profile_opt
 from printprep.errors import NotPrintable
 from printprep.export import prepare
 from printprep.io import check_output_path, read_mesh, write_mesh
+from printprep.jsonio import dumps
 from printprep.mesh import Mesh
 from printprep.profiles import load_profile
 from printprep.repair import MAX_HOLE_EDGES, MERGE_TOLERANCE, MIN_SHELL_SHARE, repair
@@ -56,7 +56,7 @@ def validate_cmd(
         fits = pl.fits
         doc["profile"] = {"name": prof.id, "fits": pl.fits, "placement": pl.to_dict()}
     if as_json:
-        typer.echo(json.dumps(doc, indent=2))
+        typer.echo(dumps(doc))
     else:
         out.print(f"file      {mesh} ({kind})")
         _print_validation(val)
@@ -94,7 +94,7 @@ def repair_cmd(
         fixed, rep = repair(part, merge_tolerance=merge_tolerance, max_hole_edges=max_hole_edges,
                             min_shell_share=min_shell, wrap=wrap, wrap_alpha=wrap_alpha, progress=status)
     if as_json:
-        typer.echo(json.dumps({"file": str(mesh), "output": str(output), **rep.to_dict()}, indent=2))
+        typer.echo(dumps({"file": str(mesh), "output": str(output), **rep.to_dict()}))
     else:
         b, a = rep.before.metrics, rep.after.metrics
         out.print(f"{'':<22}{'before':>14}{'after':>14}")

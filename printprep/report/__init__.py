@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import json
 import sys
 import time
 from pathlib import Path
@@ -15,6 +14,7 @@ from scipy.spatial import cKDTree
 from printprep import library_versions
 from printprep.analysis import deviation, overhang, thickness
 from printprep.io.atomic import atomic_output
+from printprep.jsonio import dumps
 from printprep.report.html import render_html
 from printprep.report.pictures import picture_mesh, render_views
 
@@ -187,18 +187,8 @@ def write_report(result: JobResult, html_path: Path, *, pictures: bool = True) -
     report, pngs = build_report(result, pictures=pictures)
     json_path = html_path.with_suffix(".json")
     with atomic_output(json_path) as tmp:
-        tmp.write_text(json.dumps(report, indent=2, default=_default))
+        tmp.write_text(dumps(report))
     embedded = {k: base64.b64encode(v).decode("ascii") for k, v in pngs.items()}
     with atomic_output(html_path) as tmp:
         tmp.write_text(render_html(report, embedded), encoding="utf-8")
     return [html_path, json_path]
-
-
-def _default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(type(obj).__name__)

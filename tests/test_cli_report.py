@@ -1,0 +1,181 @@
+"""The CLI end to end: info, mesh, alphas, validate, repair, run, report, batch; the report's content."""
+
+from __future__ import annotations
+
+import json
+import re
+import struct
+import zlib
+
+import numpy as np
+import pytest
+import trimesh
+
+from printprep.io import read_mesh
+
+from conftest import CLOUDS, EXAMPLE, MESHES, invoke
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert data[12:16] == b"IHDR"
+    w, h = struct.unpack(">II", data[16:24])
+    # the file is complete: last chunk is IEND with a valid CRC
+    assert data[-12:-4] == b"\x00\x00\x00\x00IEND" and struct.unpack(">I", data[-4:])[0] == zlib.crc32(b"IEND")
+    return w, h
+
+
+def test_version_lists_libraries(runner) -> None:
+    result = invoke(runner, "--version")
+    assert result.exit_code == 0
+    for lib in ("printprep", "numpy", "scipy", "trimesh", "manifold3d", "pymeshlab"):
+        assert lib in result.output
+
+
+def test_info_cloud_and_mesh(runner) -> None:
+    cloud = invoke(runner, "info", CLOUDS / "pcl_car6.pcd")
+    assert cloud.exit_code == 0 and "10025 distinct (10031 in the file)" in cloud.output and "6 exact duplicates" in cloud.output
+    mesh = invoke(runner, "info", MESHES / "trimesh_angle_block.STL")
+    assert mesh.exit_code == 0 and "STL binary" in mesh.output and "faces     704" in mesh.output
+
+
+def test_info_bad_inputs_exit_4(runner, tmp_path) -> None:
+    (tmp_path / "empty.stl").write_bytes(b"")
+    for path in (MESHES / "assimp_invalid.off", tmp_path / "missing.xyz", tmp_path, tmp_path / "empty.stl"):
+        result = invoke(runner, "info", path)
+        assert result.exit_code == 4, result.output
+        assert "Traceback" not in result.output and result.output.count("error:") == 1
+
+
+def test_mesh_command_writes_a_printable_stl(runner, tmp_path) -> None:
+    out = tmp_path / "kitten.stl"
+    result = invoke(runner, "mesh", EXAMPLE, "-o", out, "--ascii", "--units", "cm")
+    assert result.exit_code == 0, result.output
+    assert out.read_text()[:12] == "solid kitten"
+    mesh, kind = read_mesh(out)
+    assert kind == "STL ascii" and mesh.to_trimesh().is_volume
+    assert "alpha" in result.output and "cm" in result.output
+
+
+def test_mesh_paper_rule_is_written_but_flagged(runner, tmp_path) -> None:
+    out = tmp_path / "crust.stl"
+    result = invoke(runner, "mesh", EXAMPLE, "-o", out, "--alpha", "median")
+    assert result.exit_code == 3 and out.exists()
+    assert "not printable" in result.output
+
+
+def test_mesh_alpha_out_of_range(runner, tmp_path) -> None:
+    result = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "x.stl", "--alpha", "1e6")
+    assert result.exit_code == 4 and "outside the spectrum [" in result.output
+    assert not (tmp_path / "x.stl").exists()
+
+
+def test_alphas_table_and_preview(runner, tmp_path) -> None:
+    sheet = tmp_path / "sheet.png"
+    result = invoke(runner, "alphas", CLOUDS / "pcl_bunny.pcd", "--preview", sheet)
+    assert result.exit_code == 0, result.output
+    for rule in ("auto", "median", "all-points", "one-region", "q0.9"):
+        assert rule in result.output
+    w, h = png_size(sheet.read_bytes())
+    assert w > 1000 and h > 400
+
+
+def test_validate_json_schema(runner) -> None:
+    result = invoke(runner, "validate", MESHES / "trimesh_teapot.stl", "--json")
+    assert result.exit_code == 3
+    doc = json.loads(result.output[result.output.index("{"): result.output.rindex("}") + 1])
+    assert doc["schema"] == "printprep.validation/1" and doc["printable"] is False
+    assert set(doc["failed"]) >= {"boundary_edges", "non_manifold_vertices", "self_intersections"}
+    ok = invoke(runner, "validate", MESHES / "trimesh_20mm-xyz-cube.stl", "--profile", "prusa-mini")
+    assert ok.exit_code == 0 and "printable" in ok.output
+
+
+def test_repair_never_touches_the_input(runner, tmp_path) -> None:
+    src = MESHES / "admesh_block_fill-holes-bad.stl"
+    before = src.read_bytes()
+    out = tmp_path / "fixed.stl"
+    result = invoke(runner, "repair", src, "-o", out)
+    assert result.exit_code == 0, result.output
+    assert src.read_bytes() == before
+    assert read_mesh(out)[0].to_trimesh().is_volume
+    same = invoke(runner, "repair", src, "-o", src)
+    assert same.exit_code == 4 and "input" in same.output and src.read_bytes() == before
+
+
+@pytest.fixture(scope="module")
+def kitten_run(tmp_path_factory):
+    from typer.testing import CliRunner
+
+    out = tmp_path_factory.mktemp("run")
+    result = invoke(CliRunner(), "run", EXAMPLE, "--scale", "60", "--profile", "prusa-mk4", "-o", out)
+    return result, out
+
+
+def test_run_writes_print_files_and_report(kitten_run) -> None:
+    result, out = kitten_run
+    assert result.exit_code == 0, result.output
+    names = {p.name for p in out.iterdir()}
+    assert {"kitten.3mf", "kitten.stl", "kitten.json", "kitten.report.html", "kitten.report.json"} <= names
+    assert "verdict   printable" in result.output
+
+
+def test_report_numbers_match_independent_computation(kitten_run) -> None:
+    _, out = kitten_run
+    rep = json.loads((out / "kitten.report.json").read_text())
+    assert rep["schema"] == "printprep.report/1"
+    tm = trimesh.load(out / "kitten.stl", force="mesh")
+    tm.merge_vertices()
+    g = rep["geometry"]
+    assert g["volume_mm3"] == pytest.approx(tm.volume, rel=1e-6)
+    assert g["area_mm2"] == pytest.approx(tm.area, rel=1e-6)
+    np.testing.assert_allclose([g["bbox_min_mm"], g["bbox_max_mm"]], tm.bounds, rtol=1e-6, atol=1e-4)
+    assert g["volume_cm3"] == pytest.approx(g["volume_mm3"] / 1000)
+    assert g["bbox_min_mm"][2] == pytest.approx(0, abs=1e-4)
+    p = rep["printability"]
+    assert p["mass_g"] == pytest.approx(g["volume_mm3"] / 1000 * 1.24, rel=1e-9)
+    assert p["filament_length_m"] == pytest.approx(g["volume_mm3"] / (np.pi * 0.875**2) / 1000, rel=1e-9)
+    f = rep["fidelity"]  # recomputed here from the written STL and the cloud moved by the sidecar's transform
+    from trimesh.proximity import closest_point
+
+    from printprep.io import read_cloud
+
+    side = json.loads((out / "kitten.json").read_text())
+    t = np.asarray(side["transform"])
+    pts = read_cloud(EXAMPLE).points * 60 @ t[:3, :3].T + t[:3, 3]
+    _, dist, _ = closest_point(tm, pts)
+    assert f["points_used"] == 5210
+    assert f["mean_mm"] == pytest.approx(dist.mean(), abs=1e-4)
+    assert f["max_mm"] == pytest.approx(dist.max(), abs=1e-4)
+    assert f["p95_mm"] == pytest.approx(np.percentile(dist, 95), abs=1e-4)
+    assert f["share_within"] == pytest.approx((dist <= f["tolerance_mm"]).mean(), abs=2e-3)
+    assert rep["meshing"]["rule"] == "auto" and rep["verdict"]["printable"] is True
+
+
+def test_report_pictures_and_self_contained_html(kitten_run) -> None:
+    import base64
+
+    _, out = kitten_run
+    html = (out / "kitten.report.html").read_text()
+    assert not re.search(r"(src|href)\s*=\s*['\"](?!data:)", html), "external reference"
+    assert "http://" not in html and "https://" not in html
+    pngs = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", html)
+    assert len(pngs) == 4  # views, overhang, thickness, deviation
+    for data in pngs:
+        assert png_size(base64.b64decode(data)) == (1400, 380)
+
+
+def test_batch_one_bad_file_does_not_stop_the_others(runner, tmp_path) -> None:
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for name in ("trimesh_20mm-xyz-cube.stl", "assimp_invalid.off"):
+        (folder / name).write_bytes((MESHES / name).read_bytes())
+    (folder / "kitten.xyz").write_bytes(EXAMPLE.read_bytes())
+    out = tmp_path / "out"
+    result = invoke(runner, "batch", folder, "--profile", "generic-fff", "-o", out, "--jobs", "2", "--no-pictures")
+    assert result.exit_code == 0, result.output
+    csv = (out / "summary.csv").read_text().splitlines()
+    assert len(csv) == 4
+    rows = {line.split(",")[0]: line for line in csv[1:]}
+    assert ",printable," in rows["trimesh_20mm-xyz-cube.stl"]
+    assert ",failed," in rows["assimp_invalid.off"]
+    assert "summary.html" in result.output and (out / "trimesh_20mm-xyz-cube" / "trimesh_20mm-xyz-cube.stl").exists()

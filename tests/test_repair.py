@@ -1,0 +1,97 @@
+"""The repair ladder on the real defective meshes, and the native-crash guard."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from printprep import backend
+from printprep.errors import BackendError
+from printprep.io import read_mesh
+from printprep.repair import repair
+
+from conftest import MESHES, invoke
+
+REPAIRABLE = [
+    "admesh_block_fill-holes-bad.stl",       # hole
+    "admesh_block_nearby-bad.stl",           # gap
+    "admesh_block_normal-directions-bad.stl",  # one face wound backwards
+    "admesh_block_remove-unconnected-bad.stl",  # stray facets
+    "admesh_conveyor.stl",                   # 59-edge hole
+    "admesh_hourglass.stl",                  # inconsistent, inside out
+    "assimp_Spider_ascii.stl",               # many defects, 18 shells
+    "trimesh_box.STL",                       # 10 overlapping closed shells
+    "trimesh_joined_tetrahedra.obj",         # non-manifold edges, duplicate face
+    "trimesh_multibody.stl",                 # two inverted bodies
+    "trimesh_teapot.stl",                    # open, pinched vertex, shells
+]
+
+
+@pytest.mark.parametrize("name", REPAIRABLE)
+def test_repairable_files_become_printable(name: str) -> None:
+    mesh, _ = read_mesh(MESHES / name)
+    fixed, rep = repair(mesh)
+    assert not rep.before.printable and rep.after.printable, [c.detail for c in rep.after.failed]
+    assert rep.steps and all(s.before and s.after for s in rep.steps)
+    man = fixed.to_manifold()
+    assert man.status().name == "NoError" and man.volume() > 0
+
+
+@pytest.mark.parametrize(("name", "volume"), [("trimesh_box.STL", 16.0845), ("trimesh_joined_tetrahedra.obj", 0.8660)])
+def test_closed_inputs_keep_their_volume(name: str, volume: float) -> None:
+    mesh, _ = read_mesh(MESHES / name)
+    fixed, _ = repair(mesh)
+    assert fixed.volume == pytest.approx(volume, rel=0.01)
+
+
+def test_union_reports_shells() -> None:
+    mesh, _ = read_mesh(MESHES / "trimesh_box.STL")
+    _, rep = repair(mesh)
+    union = [s for s in rep.steps if s.name == "union"]
+    assert union and union[0].changes["shells_united"] == 10
+    assert rep.before.count("self_intersections") == 653 and rep.after.count("self_intersections") == 0
+
+
+@pytest.mark.parametrize("name", ["trimesh_20mm-xyz-cube.stl", "c3d_spot.obj"])
+def test_clean_controls_unchanged(name: str) -> None:
+    mesh, _ = read_mesh(MESHES / name)
+    fixed, rep = repair(mesh)
+    assert not rep.changed and rep.steps == []
+    np.testing.assert_array_equal(fixed.vertices, mesh.vertices)
+    np.testing.assert_array_equal(fixed.faces, mesh.faces)
+
+
+def test_wrap_repairs_a_self_intersecting_shell() -> None:
+    mesh, _ = read_mesh(MESHES / "manifold_self_intersectA.obj")
+    _, plain = repair(mesh)
+    assert not plain.after.printable and [c.name for c in plain.after.failed] == ["self_intersections"]
+    fixed, rep = repair(mesh, wrap=True)
+    wrap = [s for s in rep.steps if s.name == "wrap"][0]
+    assert rep.after.printable
+    assert wrap.changes["max_deviation_mm"] > 0 and wrap.changes["volume_after_mm3"] > 0
+
+
+def _segfault(*_: object) -> None:
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+def test_native_crash_becomes_backend_error() -> None:
+    with pytest.raises(BackendError, match="crashed.*SIGSEGV"):
+        backend.isolated("a test step", _segfault)
+
+
+def test_cli_survives_a_crash_with_exit_5(runner, tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(backend, "_repair", _segfault)
+    out = tmp_path / "fixed.stl"
+    result = invoke(runner, "repair", MESHES / "admesh_block_fill-holes-bad.stl", "-o", out)
+    # every PyMeshLab step failed (crashed): the mesh stays unrepaired, the CLI reports it and writes nothing
+    assert result.exit_code == 3, result.output
+    assert not out.exists()
+    monkeypatch.setattr(backend, "_topology", _segfault)
+    monkeypatch.setattr(backend, "isolated", lambda step, *a: (_ for _ in ()).throw(BackendError(f"{step} crashed")))
+    result = invoke(runner, "repair", MESHES / "admesh_block_fill-holes-bad.stl", "-o", out, "--wrap")
+    assert result.exit_code == 5, result.output
+    assert "crashed" in result.output and not out.exists()
