@@ -40,10 +40,11 @@ def _root(
 from printprep.cli import commands  # noqa: E402,F401  (registers the commands)
 
 
-def _sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main() -> None:
-    signal.signal(signal.SIGTERM, _sigterm)
+    # Ctrl-C and SIGTERM end the process at once, even inside Qhull or PyMeshLab (a Python
+    # handler would wait for the native call to return). Nothing is lost: outputs are
+    # written to temporary files that only a finished write renames, and while one is
+    # being written ``atomic_output`` turns these signals into a clean-up.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     app()

@@ -78,10 +78,16 @@ def _short(exc: BaseException) -> str:
     return (text[0][:160] if text else type(exc).__name__) or type(exc).__name__
 
 
+NEAR_DUPLICATE = 1e-9  # x the cloud's largest extent: closer points are one point
+
+
 def merge_duplicates(points: np.ndarray) -> tuple[np.ndarray, int]:
-    """Exact-duplicate rows merged (first occurrence kept, order kept); returns (points, merged)."""
+    """Exact and near duplicates (within NEAR_DUPLICATE of the extent, on a grid) merged;
+    the first occurrence is kept, in order. Returns (points, merged)."""
     pts = np.ascontiguousarray(points, dtype=np.float64) + 0.0  # -0.0 == 0.0
-    rows = pts.view(np.dtype((np.void, pts.dtype.itemsize * 3))).ravel()
+    span = float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
+    keys = np.round(pts / (span * NEAR_DUPLICATE)) if span > 0 and np.isfinite(span) else pts
+    rows = np.ascontiguousarray(keys + 0.0).view(np.dtype((np.void, 24))).ravel()
     _, first = np.unique(rows, return_index=True)
     first.sort()
     return pts[first], len(pts) - len(first)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from printprep.errors import InputError
+from printprep.io.clouds import merge_duplicates
 from printprep.mca import solid as S
 from printprep.mca.alpha import (
     Spectrum,
@@ -81,8 +82,35 @@ def prepare_points(points: np.ndarray, *, max_points: int | None = None, voxel: 
     return points, info
 
 
+BYTES_PER_POINT = 4500  # peak memory of the MCA per input point (measured, benchmarks/README.md)
+
+
+def _available_memory() -> int | None:
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def check_memory(n: int) -> None:
+    """Refuse up front a cloud whose triangulation would not fit in memory, saying how to thin it."""
+    need = n * BYTES_PER_POINT
+    avail = _available_memory()
+    if avail is not None and need > 0.8 * avail:
+        fit = int(0.8 * avail / BYTES_PER_POINT)
+        raise InputError(
+            f"meshing {n:,} points needs about {need / 2**30:.1f} GiB and {avail / 2**30:.1f} GiB is available; "
+            f"thin the cloud with --max-points {fit:,} or --voxel SIZE"
+        )
+
+
 def _check_cloud(points: np.ndarray) -> None:
     n = len(points)
+    if n == 1:
+        raise InputError(f"all points are identical (1 distinct point); meshing needs at least {MIN_POINTS} distinct points")
     if n < MIN_POINTS:
         raise InputError(f"the cloud has {n} distinct points; meshing needs at least {MIN_POINTS} (a tetrahedron)")
     centred = points - points.mean(axis=0)
@@ -94,6 +122,7 @@ def _check_cloud(points: np.ndarray) -> None:
     sv = np.linalg.svd(centred[:: max(1, n // 100_000)] / scale, compute_uv=False)
     if sv[1] <= 1e-9 * sv[0]:
         raise InputError(f"all {n} points lie on one line; meshing needs points that span an area or a volume")
+    check_memory(n)
 
 
 def _resolve_alpha(rule: str | float, tri: Any, dual: Any, spec: Spectrum, spacing: float) -> tuple[float, str, dict[str, Any]]:
@@ -134,6 +163,9 @@ def analyse(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, p
     """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3)."""
     say = progress or (lambda _: None)
     points = np.ascontiguousarray(points, dtype=np.float64)
+    if not np.isfinite(points).all():
+        raise InputError("the cloud holds NaN or infinite coordinates; read it with read_cloud, which drops them")
+    points, _ = merge_duplicates(points)
     _check_cloud(points)
     timings: dict[str, float] = {}
     t = time.perf_counter()
