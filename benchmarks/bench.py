@@ -1,0 +1,211 @@
+"""Stage-by-stage timing and peak memory of `printprep run`, against bare Qhull in the same run.
+
+    .venv/bin/python benchmarks/bench.py                # 50k and 270k samples of Spot, the shipped scan
+    .venv/bin/python benchmarks/bench.py --sizes 50000 270000 1000000 --pictures
+
+Each measurement runs in its own process (peak RSS is that process's ru_maxrss). For every
+input the bare `scipy.spatial.Delaunay` of the same points is timed too, as the floor of a
+Qhull-based MCA, and Open3D's alpha shape where Open3D is installed. Results go to
+benchmarks/results/latest.json; benchmarks/README.md keeps the latest table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def spot_points(n: int, seed: int = 7) -> np.ndarray:
+    """Uniform by area on Keenan Crane's Spot (tests/data), scaled to 100 mm: a known closed shape.
+
+    (A thin torus is a poor benchmark for Qhull: points across its hole see each other, which
+    gives 13.6 tetrahedra per point at 30k points and super-linear time, unlike scans.)"""
+    import trimesh
+
+    from printprep.io import read_mesh
+
+    mesh, _ = read_mesh(ROOT / "tests" / "data" / "meshes" / "c3d_spot.obj")
+    tm = mesh.to_trimesh()
+    pts, _ = trimesh.sample.sample_surface(tm, n, seed=seed)
+    return pts * (100.0 / tm.scale)
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def one_run(path: str, pictures: bool) -> dict:
+    """printprep's whole job on one input, stage by stage (runs in a child process)."""
+    from printprep import mca
+    from printprep.export import prepare, write_outputs
+    from printprep.io import read_cloud
+    from printprep.pipeline import Job, JobResult, sidecar
+    from printprep.profiles import load_profile
+    from printprep.repair import repair
+    from printprep.report import write_report
+    from printprep.validate import validate
+
+    t = {}
+    s = time.perf_counter()
+    cloud = read_cloud(path)
+    t["load"] = time.perf_counter() - s
+    an = mca.analyse(cloud.points)
+    t["delaunay"], t["radii"] = an.timings["delaunay"], an.timings["radii"]
+    res = mca.extract(an)
+    t["alpha"], t["manifold"], t["boundary"] = res.timings["alpha"], res.timings["manifold"], res.timings["boundary"]
+    s = time.perf_counter()
+    val = validate(res.mesh)
+    t["validation"] = time.perf_counter() - s
+    mesh = res.mesh
+    s = time.perf_counter()
+    rep = None
+    if not val.printable:
+        mesh, rep = repair(mesh)
+        val = rep.after
+    t["repair"] = time.perf_counter() - s
+    out = RESULTS / "run"
+    out.mkdir(parents=True, exist_ok=True)
+    prof = load_profile("generic-fff")
+    s = time.perf_counter()
+    placed, pl = prepare(mesh, prof, scale_to_fit=True)
+    job = Job(input=Path(path), profile=prof, out_dir=out, pictures=pictures)
+    result = JobResult(job, placed, cloud, res, rep, val, pl)
+    write_outputs(placed, prof, out, stem=Path(path).stem, sidecar=sidecar(result), formats=("stl-binary",))
+    t["export"] = time.perf_counter() - s
+    s = time.perf_counter()
+    write_report(result, out / f"{Path(path).stem}.report.html", pictures=pictures)
+    t["report"] = time.perf_counter() - s
+    t["total"] = sum(t.values())
+    return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": len(cloud.points), "tetrahedra": res.n_simplices,
+            "faces": len(mesh.faces), "printable": bool(val.printable), "alpha_multiple": res.stats.get("multiple_of_spacing")}
+
+
+def one_qhull(path: str) -> dict:
+    from scipy.spatial import Delaunay
+
+    from printprep.io import read_cloud
+
+    pts = read_cloud(path).points
+    s = time.perf_counter()
+    tri = Delaunay(pts)
+    return {"delaunay_s": time.perf_counter() - s, "tetrahedra": len(tri.simplices), "peak_rss_mb": _rss_mb()}
+
+
+def one_open3d(path: str, alpha_multiple: float) -> dict:
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    from printprep.io import read_cloud
+
+    pts = read_cloud(path).points
+    spacing = float(np.median(cKDTree(pts).query(pts, k=2)[0][:, 1]))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    s = time.perf_counter()
+    mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_alpha_shape(pcd, alpha_multiple * spacing)
+    return {"alpha_shape_s": time.perf_counter() - s, "watertight": bool(mesh.is_watertight()), "peak_rss_mb": _rss_mb()}
+
+
+def one_pictures(n_faces: int) -> dict:
+    """Report pictures of a mesh with about n_faces faces (a torus grid)."""
+    from printprep.mesh import Mesh
+    from printprep.report.pictures import picture_mesh, render_views
+
+    k = int(np.sqrt(n_faces / 2))
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, k, endpoint=False), np.linspace(0, 2 * np.pi, k, endpoint=False), indexing="ij")
+    verts = np.column_stack([((40 + 15 * np.cos(v)) * np.cos(u)).ravel(), ((40 + 15 * np.cos(v)) * np.sin(u)).ravel(), (15 * np.sin(v)).ravel()])
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    a, b, c, d = i * k + j, ((i + 1) % k) * k + j, ((i + 1) % k) * k + (j + 1) % k, i * k + (j + 1) % k
+    faces = np.vstack([np.column_stack([a.ravel(), b.ravel(), c.ravel()]), np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+    mesh = Mesh(verts, faces)
+    s = time.perf_counter()
+    pic = picture_mesh(mesh)
+    for _ in range(4):  # views, overhang, thickness, deviation
+        render_views(pic, face_values=None)
+    return {"faces": len(faces), "pictures_s": time.perf_counter() - s}
+
+
+def child(kind: str, *args: str) -> dict:
+    cmd = [sys.executable, __file__, "--child", kind, *args]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        return {"error": done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit {done.returncode}"}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="*", default=[50_000, 270_000])
+    ap.add_argument("--pictures", action="store_true", help="also time report pictures of a 1M-face mesh")
+    ap.add_argument("--child", nargs="+")
+    args = ap.parse_args()
+    if args.child:
+        kind, *rest = args.child
+        fn = {"run": lambda p, pic: one_run(p, pic == "1"), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
+              "pictures": lambda n: one_pictures(int(n))}[kind]
+        print(json.dumps(fn(*rest)))
+        return
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    inputs = [("kitten (shipped scan)", ROOT / "examples" / "kitten.xyz")]
+    for n in args.sizes:
+        path = RESULTS / f"spot_{n}.npy"
+        np.save(path, spot_points(n))
+        inputs.append((f"Spot sample {n:,}", path))
+    try:
+        import open3d  # noqa: F401
+
+        has_o3d = True
+    except ImportError:
+        has_o3d = False
+    rows = []
+    for label, path in inputs:
+        print(f"... {label}", file=sys.stderr)
+        q = child("qhull", str(path))
+        r = child("run", str(path), "0")
+        row = {"input": label, "qhull": q, "run": r}
+        if has_o3d:
+            row["open3d"] = child("open3d", str(path), "5")
+        rows.append(row)
+    pics = child("pictures", "1000000") if args.pictures else None
+    machine = {"python": platform.python_version(), "machine": platform.machine(), "cpus": __import__("os").cpu_count(),
+               "processor": platform.processor() or platform.machine()}
+    doc = {"machine": machine, "rows": rows, "pictures_1m_faces": pics, "open3d": has_o3d}
+    (RESULTS / "latest.json").write_text(json.dumps(doc, indent=2))
+    print(table(doc))
+
+
+def table(doc: dict) -> str:
+    stages = ["load", "delaunay", "radii", "alpha", "manifold", "boundary", "validation", "repair", "export", "report", "total"]
+    lines = ["| input | points | bare Qhull s | " + " | ".join(stages) + " | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
+             "|---|---|---|" + "---|" * len(stages) + "---|---|---|"]
+    for row in doc["rows"]:
+        r, q = row["run"], row["qhull"]
+        if "error" in r or "error" in q:
+            lines.append(f"| {row['input']} | error: {r.get('error') or q.get('error')} |")
+            continue
+        st = r["stages_s"]
+        after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"]
+        lines.append(
+            f"| {row['input']} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st[s]:.2f}" for s in stages)
+            + f" | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
+        )
+    if doc.get("pictures_1m_faces"):
+        p = doc["pictures_1m_faces"]
+        lines.append(f"\nReport pictures (4 figures x 4 views) of a {p['faces']:,}-face mesh: {p['pictures_s']:.2f} s")
+    if not doc["open3d"]:
+        lines.append("\nOpen3D is not installed here: its alpha-shape baseline was skipped.")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
