@@ -22,7 +22,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["isolated", "topology", "self_intersecting_faces", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT"]
+__all__ = ["isolated", "checks", "topology", "self_intersecting_faces", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -93,6 +93,17 @@ def _self_intersections(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     ms = Mesh(v, f).to_meshset()
     ms.compute_selection_by_self_intersections_per_face()
     return np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
+
+
+def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[dict[str, Any], np.ndarray | None]:
+    topo = _topology(v, f)
+    return topo, (_self_intersections(v, f) if self_intersections else None)
+
+
+def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[dict[str, Any], np.ndarray | None]:
+    """Topological measures and the self-intersecting faces in one child process (one fork)."""
+    _guard(mesh, "validation")
+    return isolated("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
 
 
 def topology(mesh: Mesh) -> dict[str, Any]:

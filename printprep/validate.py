@@ -17,7 +17,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from printprep import backend
-from printprep.errors import BackendError
+from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh, face_areas
 
 __all__ = ["Check", "Validation", "validate", "edge_topology", "SCHEMA_VERSION", "DEGENERATE_AREA"]
@@ -135,17 +135,14 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     bad_edge = counts[edge_face] != 2
     open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
     inverted = int(((shell_vol < 0) & ~open_shell).sum())
+    pml: dict[str, Any] = {}
+    nm_vertices = si = -1
     try:
-        pml = backend.topology(mesh)
+        pml, si_faces = backend.checks(mesh, self_intersections=self_intersections)
         nm_vertices = int(pml["non_two_manifold_vertices"])
-    except (BackendError, Exception):  # noqa: BLE001 - reported as unknown, not fatal
-        pml, nm_vertices = {}, -1
-    si = -1
-    if self_intersections:
-        try:
-            si = int(backend.self_intersecting_faces(mesh).sum())
-        except (BackendError, Exception):  # noqa: BLE001
-            si = -1
+        si = -1 if si_faces is None else int(si_faces.sum())
+    except (BackendError, InputError):  # counted as unknown (a failed check), never fatal
+        pass
     status, man_volume = _manifold_check(mesh)
     used = np.unique(f)
     euler = int(len(used) - len(counts) + len(f))
@@ -170,8 +167,9 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
               "printprep repair removes them"),
         Check("duplicate_faces", duplicates == 0, duplicates, f"{duplicates} faces repeated with the same vertices",
               "printprep repair removes them"),
-        Check("self_intersections", si == 0, max(si, 0),
-              f"{si} faces intersect other faces" if si >= 0 else "could not be tested (PyMeshLab failed)",
+        Check("self_intersections", si == 0 or not self_intersections, max(si, 0),
+              f"{si} faces intersect other faces" if si >= 0 else
+              ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
               "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
     ]
     metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)

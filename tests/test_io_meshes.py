@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from printprep.errors import InputError
-from printprep.io import read_mesh, write_mesh
 from printprep.io import meshes as mesh_io
+from printprep.io import read_mesh, write_mesh
 from printprep.mesh import Mesh
 
 from conftest import MESHES

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -129,7 +130,7 @@ class AutoChoice:
     alpha: float
     multiple: float
     spacing: float
-    ladder: list[dict[str, float]]
+    ladder: list[dict[str, Any]]
     plateau: bool
 
 
@@ -144,25 +145,34 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     within PLATEAU_TOLERANCE of the next rung's, with the same number of
     significant regions (shells): sealed, and not yet bridging.
     """
-    ladder: list[dict[str, float]] = []
+    ladder: list[dict[str, Any]] = []
     alphas = [m * spacing for m in AUTO_LADDER if m * spacing <= spec.max]
     if not alphas:
         alphas = [spec.max]
-    rows = []
+    solids: list[np.ndarray] = []
+    rows: list[tuple[float, float]] = []
     for alpha in alphas:
         solid = carve(dual, alpha)
         volume = float(tri.size[solid].sum())
-        count, labels = solid_components(dual, solid)
-        if count:
-            vol = np.bincount(labels[solid], weights=tri.size[solid], minlength=count)
-            regions = int((vol >= SIGNIFICANT_REGION * max(volume, 1e-300)).sum())
-        else:
-            regions = 0
-        rows.append((alpha, volume, regions))
-        ladder.append({"alpha": alpha, "multiple": alpha / spacing, "volume": volume, "regions": regions})
+        solids.append(solid)
+        rows.append((alpha, volume))
+        ladder.append({"alpha": alpha, "multiple": alpha / spacing, "volume": volume, "regions": None})
         if len(rows) >= 2:
-            (a0, v0, r0), (_, v1, r1) = rows[-2], rows[-1]
-            if v0 > 0 and v0 >= (1 - PLATEAU_TOLERANCE) * v1 and r0 == r1:
-                return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
+            (a0, v0), (_, v1) = rows[-2], rows[-1]
+            if v0 > 0 and v0 >= (1 - PLATEAU_TOLERANCE) * v1:  # regions only where the volume says plateau
+                r0, r1 = (_regions(tri, dual, s) for s in solids[-2:])
+                ladder[-2]["regions"], ladder[-1]["regions"] = r0, r1
+                if r0 == r1:
+                    return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
+        solids = solids[-2:]
     best = max(rows, key=lambda r: r[1])
     return AutoChoice(best[0], best[0] / spacing, spacing, ladder, False)
+
+
+def _regions(tri: Triangulation, dual: Dual, solid: np.ndarray) -> int:
+    """Solid regions holding at least SIGNIFICANT_REGION of the solid's volume."""
+    count, labels = solid_components(dual, solid)
+    if count == 0:
+        return 0
+    vol = np.bincount(labels[solid], weights=tri.size[solid], minlength=count)
+    return int((vol >= SIGNIFICANT_REGION * vol.sum()).sum())

@@ -25,7 +25,6 @@ from scipy.sparse.csgraph import connected_components
 
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
 
-DEBUG = False
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
 __all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "drop_small_regions"]
 
@@ -300,10 +299,6 @@ def _flip_around(
     change = ~keep[group] & np.where(solid[t_of], ~fill[e_of], fill[e_of])
     if mode == "remove":  # last resort: take the element off the surface altogether
         change |= solid[t_of] & ~fill[e_of]
-    if DEBUG and mode in ("remove", "purge"):
-        for e in range(min(k, 3)):
-            gs = np.nonzero(g_elem == e)[0]
-            print("  elem", e, [(bool(g_solid[g]), float(g_vol[g] / fill_limit), int((group == g).sum()), bool(g_hull[g])) for g in gs], fill[e], cost_fill[e] / fill_limit)
     if mode == "purge":  # when even that changed nothing
         change = solid[t_of].copy()
     change &= solid[t_of] | ~tri.flat[t_of]  # a flat simplex is never filled: it would be shed again
@@ -337,23 +332,24 @@ def _shed_flat(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = 
     return solid
 
 
-def _singular(tri: Triangulation, solid: np.ndarray, star: _VertexStar, near: np.ndarray | None) -> np.ndarray:
-    """Singular edges (k, 2) if any, else singular vertices (k,), near the given vertices (None: all)."""
+def _singular(
+    tri: Triangulation, solid: np.ndarray, star: _VertexStar, near: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(singular edges (k, 2) if any, else singular vertices (k,); vertices to look at later),
+    near the given vertices (None: the whole surface). While edges are being fixed, the vertex
+    test (approximate there) only nominates vertices for the later local rounds."""
     n = len(tri.coords)
-    if near is None:
-        faces = boundary_facets(tri, solid)
-    else:
-        faces = boundary_facets(tri, solid, star.tets(near))
+    faces = boundary_facets(tri, solid) if near is None else boundary_facets(tri, solid, star.tets(near))
+    verts = singular_vertices(faces, n)
+    if near is not None:
+        verts = verts[np.isin(verts, near)]
     if tri.dim == 3:
         edges = singular_edges(faces, n)
         if near is not None and len(edges):
             edges = edges[np.isin(edges, near).any(axis=1)]
         if len(edges):
-            return edges
-    verts = singular_vertices(faces, n)
-    if near is not None:
-        verts = verts[np.isin(verts, near)]
-    return verts
+            return edges, verts
+    return verts, np.zeros(0, np.int64)
 
 
 def make_manifold(
@@ -377,13 +373,15 @@ def make_manifold(
             break
         solid = filled
         near: np.ndarray | None = None
+        later = np.zeros(0, np.int64)
         while rounds < max_rounds:
             rounds += 1
-            bad = _singular(tri, solid, star, near)
+            bad, nominated = _singular(tri, solid, star, near)
             if len(bad) == 0 and near is not None:
-                bad = _singular(tri, solid, star, None)  # confirm on the whole surface
+                bad, nominated = _singular(tri, solid, star, None)  # confirm on the whole surface
             if len(bad) == 0:
                 break
+            later = np.union1d(later, nominated)
             late = rounds > LATE_ROUND  # from then on only carving, which must end
             for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
                 new = _flip_around(
@@ -391,14 +389,12 @@ def make_manifold(
                 )
                 if not (new == solid).all():
                     break
-            if DEBUG:
-                print("round", rounds, mode, bad.shape, int((new != solid).sum()), tri.size[solid].sum() - tri.size[new].sum())
             near_bad = np.unique(bad.ravel())
             new = _shed_flat(tri, new, star.tets(near_bad))
             changed = np.nonzero(new != solid)[0]
             flipped[changed] = True
             if late:
                 late_filled |= new & ~solid
-            near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad]))
+            near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
             solid = new
     return solid, int((solid != start).sum())
