@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["build_report", "write_report", "REPORT_SCHEMA", "EXPLAIN"]
 
 REPORT_SCHEMA = "printprep.report/1"
+THICKNESS_FACES = 50_000
 
 EXPLAIN = {
     "manifold3d": ("The mesh is not a valid closed solid for a slicer (or it is inside out).", "Run printprep repair, or mesh the scan again with --alpha auto."),
@@ -55,7 +56,11 @@ def build_report(result: JobResult, *, pictures: bool = True) -> tuple[dict[str,
     vol = m["volume_mm3"]
     filament_area = np.pi * (prof.filament_diameter_mm / 2) ** 2
     over = overhang(mesh, angle_deg=prof.overhang_angle_deg, bed_tolerance_mm=prof.default_layer_height_mm)
-    thick = thickness(mesh, min_wall_mm=prof.min_wall_mm) if val.printable else None
+    # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
+    # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
+    # less than a nozzle width at that size
+    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True)  # shared with the pictures
+    thick = thickness(small, min_wall_mm=prof.min_wall_mm) if val.printable else None
     cloud_pts = _reference_points(result)
     dev = deviation(mesh, cloud_pts, tolerance_mm=max(prof.nozzle_mm / 2, 0.05)) if cloud_pts is not None else None
     report: dict[str, Any] = {
@@ -109,7 +114,7 @@ def build_report(result: JobResult, *, pictures: bool = True) -> tuple[dict[str,
     }
     pngs: dict[str, bytes] = {}
     if pictures:
-        pngs = _pictures(result, over, thick, dev)
+        pngs = _pictures(result, small, over, thick, dev)
     report["timings_s"]["report"] = time.perf_counter() - t0
     report["pictures"] = sorted(pngs)
     return report, pngs
@@ -158,9 +163,8 @@ def _counts(val: Any) -> dict[str, Any]:
     return out
 
 
-def _pictures(result: JobResult, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
+def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
     prof, mesh = result.job.profile, result.mesh
-    pic = picture_mesh(mesh)
     centroids = pic.vertices[pic.faces].mean(axis=1)
     out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
     if len(pic.faces) == len(mesh.faces):

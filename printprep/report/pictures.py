@@ -41,19 +41,20 @@ VIEWS = {
 }
 
 
-def _decimate(v: np.ndarray, f: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
+def _decimate(v: np.ndarray, f: np.ndarray, target: int, keep_topology: bool) -> tuple[np.ndarray, np.ndarray]:
     ms = Mesh(v, f).to_meshset()
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=False, autoclean=True)
+    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=keep_topology, autoclean=True)
     m = ms.current_mesh()
     return m.vertex_matrix(), m.face_matrix()
 
 
-def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES) -> Mesh:
-    """The mesh itself, or a decimated copy for drawing when it has more than ``max_faces`` faces."""
+def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topology: bool = False) -> Mesh:
+    """The mesh itself, or a decimated copy (for drawing, or analyses at print resolution)
+    when it has more than ``max_faces`` faces."""
     if len(mesh.faces) <= max_faces:
         return mesh
     try:
-        v, f = backend.isolated("picture decimation", _decimate, mesh.vertices, mesh.faces, max_faces)
+        v, f = backend.isolated("decimation", _decimate, mesh.vertices, mesh.faces, max_faces, keep_topology)
         return Mesh(v, f, mesh.name)
     except Exception:  # noqa: BLE001 - a picture must not fail the job: draw a face subset instead
         keep = np.random.default_rng(0).choice(len(mesh.faces), max_faces, replace=False)
