@@ -18,6 +18,7 @@ from printprep.mesh import Mesh
 __all__ = ["thickness"]
 
 SAMPLES = 2000
+CREASE_SHARE = 0.05  # of the minimum wall: rays start this far inside
 
 
 def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: int = 0) -> dict[str, Any]:
@@ -28,7 +29,10 @@ def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: i
     pts, face_idx = trimesh.sample.sample_surface(tm, samples, seed=seed)
     normals = tm.face_normals[face_idx]
     reach = 2.0 * max(tm.scale, 1e-12)
-    origins = pts - normals * 1e-6 * reach
+    # start a little inside the wall: a ray from exactly on the surface meets the
+    # neighbouring faces of a sharp crease first and reads it as a micron-thin wall
+    start = max(1e-6 * reach, CREASE_SHARE * min_wall_mm)
+    origins = pts - normals * start
     ends = origins - normals * reach
     solid = mesh.to_manifold()
     depth = np.full(len(pts), np.nan)
@@ -36,7 +40,7 @@ def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: i
         for i, (o, e) in enumerate(zip(origins.tolist(), ends.tolist(), strict=True)):
             hits = solid.ray_cast(o, e)
             if hits:
-                depth[i] = hits[0].distance * reach
+                depth[i] = hits[0].distance * reach + start
     valid = np.isfinite(depth)
     thin = valid & (depth < min_wall_mm)
     spots = _thin_spots(pts[thin], depth[thin], min_wall_mm)

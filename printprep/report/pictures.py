@@ -120,7 +120,11 @@ def render_views(
                 er = np.column_stack([ex, np.zeros(len(ex))]) @ r.T
                 ax.fill(er[:, 0], er[:, 1], color="#f4b0b0", zorder=1, lw=0)
         ax.add_collection(PolyCollection(tri[order][:, :, :2], facecolors=colours, edgecolors="none", zorder=2, antialiased=False))
-        ax.autoscale_view()
+        # frame the part (the bed is context): its projected extent plus a margin
+        lo, hi = pv[:, :2].min(axis=0), pv[:, :2].max(axis=0)
+        pad = 0.25 * max(float((hi - lo).max()), 1e-9)
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_aspect("equal")
         ax.set_title(name, fontsize=9)
         ax.axis("off")
