@@ -141,6 +141,7 @@ def repair(
 
     ladder = [_clean, _manifold, _holes, _shells_step, _union]
     options = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
+    crashed: list[str] = []
     for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
         before = len(steps)
         for step in ladder:
@@ -152,6 +153,7 @@ def repair(
                 result = step(current, val, **options)
             except BackendError as exc:
                 steps.append(RepairStep(name, f"failed: {exc}", _summary(current, val), _summary(current, val)))
+                crashed.append(str(exc))
                 continue
             if result is not None and result[2].faces.shape != current.faces.shape or (
                 result is not None and not np.array_equal(result[2].faces, current.faces)
@@ -162,6 +164,8 @@ def repair(
     if wrap and not val.printable:
         say("repair: alpha wrap")
         record(*_wrap(current, wrap_alpha))
+    if crashed and not val.printable:
+        raise BackendError("; ".join(dict.fromkeys(crashed)) + "; the mesh could not be repaired and nothing was written")
     return current, RepairReport(steps, first, val, changed=bool(steps))
 
 

@@ -17,7 +17,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from printprep import backend
-from printprep.errors import BackendError, InputError
+from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas
 
 __all__ = ["Check", "Validation", "validate", "edge_topology", "SCHEMA_VERSION", "DEGENERATE_AREA"]
@@ -141,7 +141,7 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
         pml, si_faces = backend.checks(mesh, self_intersections=self_intersections)
         nm_vertices = int(pml["non_two_manifold_vertices"])
         si = -1 if si_faces is None else int(si_faces.sum())
-    except (BackendError, InputError):  # counted as unknown (a failed check), never fatal
+    except InputError:  # coordinates PyMeshLab must not see: counted as unknown, a failed check
         pass
     status, man_volume = _manifold_check(mesh)
     used = np.unique(f)

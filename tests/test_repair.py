@@ -86,12 +86,12 @@ def test_native_crash_becomes_backend_error() -> None:
 def test_cli_survives_a_crash_with_exit_5(runner, tmp_path, monkeypatch) -> None:
     monkeypatch.setattr(backend, "_repair", _segfault)
     out = tmp_path / "fixed.stl"
-    result = invoke(runner, "repair", MESHES / "admesh_block_fill-holes-bad.stl", "-o", out)
-    # every PyMeshLab step failed (crashed): the mesh stays unrepaired, the CLI reports it and writes nothing
-    assert result.exit_code == 3, result.output
-    assert not out.exists()
-    monkeypatch.setattr(backend, "_topology", _segfault)
-    monkeypatch.setattr(backend, "isolated", lambda step, *a: (_ for _ in ()).throw(BackendError(f"{step} crashed")))
-    result = invoke(runner, "repair", MESHES / "admesh_block_fill-holes-bad.stl", "-o", out, "--wrap")
+    src = MESHES / "admesh_block_fill-holes-bad.stl"
+    before = src.read_bytes()
+    result = invoke(runner, "repair", src, "-o", out)
     assert result.exit_code == 5, result.output
-    assert "crashed" in result.output and not out.exists()
+    assert "crashed inside PyMeshLab (signal SIGSEGV)" in result.output and "Traceback" not in result.output
+    assert not out.exists() and src.read_bytes() == before
+    monkeypatch.setattr(backend, "_checks", _segfault)
+    result = invoke(runner, "validate", src)
+    assert result.exit_code == 5 and "validation crashed" in result.output
