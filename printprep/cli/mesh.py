@@ -70,7 +70,7 @@ def mesh(
     spec = res.spectrum
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
               f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
-    out.print(f"{'planar' if res.planar else '3D'}        {res.n_simplices} {'triangles' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded)")
+    out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded)")
     out.print(f"alpha     {res.alpha:.6g} {units.value} ({res.rule}; spectrum {spec['min']:.4g} .. {spec['max']:.4g}, median {spec['median']:.4g}, a radius in the cloud's units)")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
     out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")
@@ -79,10 +79,8 @@ def mesh(
     out.print(f"time      {times}")
     warn(res.warnings)
     if not val.printable:
-        raise NotPrintable(
-            f"{output} was written as asked, but it is not printable ({', '.join(ch.name for ch in val.failed)}); "
-            "--alpha auto (or --solid) gives a closed solid"
-        )
+        hint = "--thickness T extrudes the planar cloud into a plate" if res.planar else "--alpha auto (or --solid) gives a closed solid"
+        raise NotPrintable(f"{output} was written as asked, but it is not printable ({', '.join(ch.name for ch in val.failed)}); {hint}")
 
 
 @app.command()

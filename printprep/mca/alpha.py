@@ -146,9 +146,7 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     significant regions (shells): sealed, and not yet bridging.
     """
     ladder: list[dict[str, Any]] = []
-    alphas = [m * spacing for m in AUTO_LADDER if m * spacing <= spec.max]
-    if not alphas:
-        alphas = [spec.max]
+    alphas = [m * spacing for m in AUTO_LADDER if m * spacing < spec.max] + [spec.max]  # the top seals anything
     solids: list[np.ndarray] = []
     rows: list[tuple[float, float]] = []
     for alpha in alphas:
@@ -165,7 +163,10 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
                 if r0 == r1:
                     return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
         solids = solids[-2:]
-    best = max(rows, key=lambda r: r[1])
+    # No plateau: the largest multiple of the spacing that holds a solid; the spectrum's
+    # top (about the convex hull) only when no multiple does (a handful of points).
+    proper = [r for r in rows[:-1] if r[1] > 0]
+    best = proper[-1] if proper else rows[-1]
     return AutoChoice(best[0], best[0] / spacing, spacing, ladder, False)
 
 

@@ -156,6 +156,8 @@ def singular_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
 
 def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """Vertices whose incident faces form more than one fan (edge-manifold input)."""
+    if len(faces) == 0:
+        return np.zeros(0, np.int64)
     if faces.shape[1] == 2:  # 2D: a vertex on more than two boundary edges
         counts = np.bincount(faces.ravel(), minlength=n_vertices)
         return np.nonzero(counts > 2)[0]
