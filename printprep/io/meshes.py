@@ -116,7 +116,8 @@ def _read_stl(path: Path) -> Mesh:
         raise InputError(f"{path}: binary STL with no complete triangle")
     dtype = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
     rec = np.fromfile(path, dtype=dtype, count=count, offset=84)
-    mesh = _mesh_from_corners(rec["v"].reshape(-1, 3).astype(np.float64), path.stem)
+    with np.errstate(invalid="ignore"):  # NaN corners are refused by read_mesh, with a message
+        mesh = _mesh_from_corners(rec["v"].reshape(-1, 3).astype(np.float64), path.stem)
     mesh.warnings.extend(warnings)
     return mesh
 
