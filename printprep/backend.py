@@ -22,7 +22,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["isolated", "checks", "topology", "self_intersecting_faces", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT"]
+__all__ = ["isolated", "checks", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT", "FILTERS"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -104,18 +104,6 @@ def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[dict[str, An
     """Topological measures and the self-intersecting faces in one child process (one fork)."""
     _guard(mesh, "validation")
     return isolated("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
-
-
-def topology(mesh: Mesh) -> dict[str, Any]:
-    """PyMeshLab's topological measures (non-manifold vertices, holes, genus, ...)."""
-    _guard(mesh, "topology")
-    return isolated("topology", _topology, mesh.vertices, mesh.faces)
-
-
-def self_intersecting_faces(mesh: Mesh) -> np.ndarray:
-    """(m,) bool: faces that intersect another face (PyMeshLab's per-face selection)."""
-    _guard(mesh, "self-intersection test")
-    return isolated("self-intersection test", _self_intersections, mesh.vertices, mesh.faces)
 
 
 def _repair(v: np.ndarray, f: np.ndarray, steps: list[tuple[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray]:

@@ -24,8 +24,8 @@ import numpy as np
 
 from printprep import backend
 from printprep.errors import BackendError
-from printprep.mesh import Mesh
-from printprep.validate import Validation, validate
+from printprep.mesh import Mesh, face_areas
+from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
 __all__ = ["RepairStep", "RepairReport", "repair", "orient_outward", "drop_unreferenced"]
 
@@ -83,10 +83,8 @@ def drop_unreferenced(mesh: Mesh) -> Mesh:
 
 def orient_outward(mesh: Mesh) -> tuple[Mesh, int]:
     """Flip every closed, coherently wound shell whose volume is negative; returns (mesh, faces flipped)."""
-    from printprep.validate import _shell_volumes, _shells, edge_topology
-
-    n_shells, labels = _shells(mesh)
-    vol = _shell_volumes(mesh, labels, n_shells)
+    n_shells, labels = shell_labels(mesh)
+    vol = shell_volumes(mesh, labels, n_shells)
     topo = edge_topology(mesh.faces, len(mesh.vertices))
     edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
     bad = (topo["counts"][edge_face] != 2) | topo["same_way"][edge_face]
@@ -205,9 +203,6 @@ def _internal_membranes(mesh: Mesh) -> np.ndarray:
 
 
 def _drop_degenerate(mesh: Mesh) -> Mesh:
-    from printprep.mesh import face_areas
-    from printprep.validate import DEGENERATE_AREA
-
     f = mesh.faces
     keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     keep &= face_areas(mesh.vertices, f) > DEGENERATE_AREA * mesh.diagonal**2
@@ -259,13 +254,10 @@ def _holes(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tup
 
 
 def _shells_step(mesh: Mesh, val: Validation, *, min_shell_share: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
-    from printprep.mesh import face_areas
-    from printprep.validate import _shell_volumes, _shells
-
-    n, labels = _shells(mesh)
+    n, labels = shell_labels(mesh)
     if n < 2 or min_shell_share <= 0:
         return None
-    vol = np.abs(_shell_volumes(mesh, labels, n))
+    vol = np.abs(shell_volumes(mesh, labels, n))
     area = np.bincount(labels, weights=face_areas(mesh.vertices, mesh.faces), minlength=n)
     small = (vol < min_shell_share * vol.max()) & (area < min_shell_share * area.max() * 10)
     closed = np.array([sh["closed"] for sh in sorted(val.shells, key=lambda x: x["index"])]) if len(val.shells) == n else None

@@ -20,7 +20,7 @@ from printprep import backend
 from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas
 
-__all__ = ["Check", "Validation", "validate", "edge_topology", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+__all__ = ["Check", "Validation", "validate", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
 SCHEMA_VERSION = "printprep.validation/1"
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
@@ -85,7 +85,8 @@ def edge_topology(faces: np.ndarray, n_vertices: int) -> dict[str, np.ndarray]:
     }
 
 
-def _shells(mesh: Mesh) -> tuple[int, np.ndarray]:
+def shell_labels(mesh: Mesh) -> tuple[int, np.ndarray]:
+    """(number of shells, (m,) shell of each face); faces joined through shared vertices."""
     f = mesh.faces
     m = len(f)
     # faces joined through shared vertices: face -> vertex bipartite graph
@@ -97,7 +98,8 @@ def _shells(mesh: Mesh) -> tuple[int, np.ndarray]:
     return len(uniq), compact
 
 
-def _shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
+def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
+    """(count,) signed volume of each shell."""
     tri = mesh.vertices[mesh.faces]
     tri = tri - mesh.vertices[mesh.faces].reshape(-1, 3).mean(axis=0)
     vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
@@ -127,9 +129,9 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
         degenerate = int((repeated | ~(areas > DEGENERATE_AREA * diag**2)).sum())
     sorted_faces = np.sort(f, axis=1)
     duplicates = len(f) - len(np.unique(sorted_faces, axis=0))
-    n_shells, labels = _shells(mesh)
+    n_shells, labels = shell_labels(mesh)
     with np.errstate(over="ignore", invalid="ignore"):
-        shell_vol = _shell_volumes(mesh, labels, n_shells)
+        shell_vol = shell_volumes(mesh, labels, n_shells)
     # a shell is closed when none of its edges is a boundary or non-manifold edge
     edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
     bad_edge = counts[edge_face] != 2

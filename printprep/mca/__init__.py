@@ -65,7 +65,8 @@ class MCAResult:
 
 
 def prepare_points(points: np.ndarray, *, max_points: int | None = None, voxel: float | None = None, seed: int = 0) -> tuple[np.ndarray, dict[str, int]]:
-    """Thin a cloud: one point per voxel (the one nearest its centre is not needed: the first), then a random subset."""
+    """Thin a cloud: keep the first point of each voxel of size ``voxel``, then at most ``max_points``
+    chosen at random (fixed seed); returns (points, {"before": n, "after": m})."""
     info = {"before": len(points)}
     if voxel:
         if voxel <= 0 or not np.isfinite(voxel):

@@ -243,11 +243,11 @@ def _flip_around(
     key_sorted = key[order]
     rows, cols = [], []
     elem_vertices = elements[e_of][:, None] if elements.ndim == 1 else elements[e_of]
+    # holds[:, j]: the facet opposite local vertex j contains the element
+    holds = ~(tri.simplices[t_of][:, :, None] == elem_vertices[:, None, :]).any(axis=2)
     for j in range(tri.simplices.shape[1]):
         nb = tri.neighbors[t_of, j]
-        apex = tri.simplices[t_of, j]
-        holds = ~(apex[:, None] == elem_vertices).any(axis=1)  # the facet opposite j holds the element
-        ok = holds & (nb >= 0)
+        ok = holds[:, j] & (nb >= 0)
         k2 = e_of * n_t + np.maximum(nb, 0)
         pos = np.searchsorted(key_sorted, k2).clip(max=len(key_sorted) - 1)
         ok &= key_sorted[pos] == k2
@@ -258,10 +258,7 @@ def _flip_around(
     r, c = np.concatenate(rows), np.concatenate(cols)
     _, group = connected_components(coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(m, m)).tocsr(), directed=False)
     vol = np.where(tri.flat[t_of], 0.0, tri.size[t_of])
-    hull_run = np.zeros(m, bool)
-    for j in range(tri.simplices.shape[1]):
-        apex = tri.simplices[t_of, j]
-        hull_run |= (tri.neighbors[t_of, j] < 0) & ~(apex[:, None] == elem_vertices).any(axis=1)
+    hull_run = ((tri.neighbors[t_of] < 0) & holds).any(axis=1)  # a hull facet at the element: the exterior
     g_vol = np.bincount(group, weights=vol, minlength=group.max() + 1)
     g_hull = np.bincount(group, weights=hull_run & ~solid[t_of], minlength=len(g_vol)) > 0
     g_vol[g_hull] = np.inf
