@@ -41,6 +41,7 @@ def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
     import faulthandler
 
     faulthandler.disable()  # a crash here is reported by the parent, not dumped to the terminal
+    result: tuple[Any, ...]
     try:
         result = ("ok", func(*args))
     except BaseException as exc:  # report everything to the parent

@@ -17,6 +17,7 @@ A mesh that validates as it comes is returned unchanged (same vertices and faces
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -33,6 +34,7 @@ MERGE_TOLERANCE = 1e-6  # x bounding-box diagonal
 MAX_HOLE_EDGES = 1000
 MIN_SHELL_SHARE = 0.001  # of the largest shell's volume (or area, for open shells)
 PASSES = 3
+StepResult = tuple[str, str, Mesh, dict[str, Any]]
 
 
 @dataclass
@@ -137,8 +139,8 @@ def repair(
         steps.append(RepairStep(name, action, _summary(current, val), _summary(new, new_val), changes))
         current, val = new, new_val
 
-    ladder = [_clean, _manifold, _holes, _shells_step, _union]
-    options = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
+    ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union]
+    options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
     crashed: list[str] = []
     for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
         before = len(steps)
@@ -213,7 +215,10 @@ def _manifold(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, di
     if val.count("non_manifold_edges") == 0 and val.count("non_manifold_vertices") == 0:
         return None
     f = backend.FILTERS
-    steps = [(f["repair_nm_edges"], {"method": "Remove Faces"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
+    steps: list[tuple[str, dict[str, Any]]] = [
+        (f["repair_nm_edges"], {"method": "Remove Faces"}),
+        (f["repair_nm_vertices"], {"vertdispratio": 0.0}),
+    ]
     out = drop_unreferenced(backend.pymeshlab_repair(mesh, steps * 3, "non-manifold repair"))
     changes = {"faces_removed": int(len(mesh.faces) - len(out.faces)), "vertices_added": int(len(out.vertices) - len(mesh.vertices))}
     return "manifold", "removed faces on non-manifold edges, split non-manifold vertices", out, changes
@@ -245,7 +250,7 @@ def _holes(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tup
         if score == (0, 0):
             break
     assert best is not None
-    _, out, info = best
+    out, info = best[1], best[2]
     added = int(len(out.faces) - len(mesh.faces))
     reversed_ = _reversed_count(mesh.faces, out.faces) if len(out.vertices) == len(mesh.vertices) else 0
     changes = {"faces_added": added, "faces_reversed": reversed_ + info["flipped"], "max_hole_edges": max_hole_edges,

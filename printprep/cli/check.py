@@ -66,7 +66,7 @@ def validate_cmd(
             out.print(f"printer   {prof.name}: {'fits' if fits else not_fitting_message(pl, prof)}")
         warn(part.warnings)
     if not val.printable or not fits:
-        reasons = [c.name for c in val.failed] + ([] if fits else ["does not fit " + profile])
+        reasons = [c.name for c in val.failed] + ([] if fits else [f"does not fit {profile}"])
         raise NotPrintable(f"{mesh} is not printable: {', '.join(reasons)}")
     if not as_json:
         out.print("verdict   printable")

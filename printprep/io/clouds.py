@@ -11,6 +11,7 @@ import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -226,7 +227,8 @@ def _read_pcd(path: Path) -> tuple[np.ndarray, str, tuple[int, int] | None]:
     if "VERSION" not in keys:
         fixed.insert(0, "VERSION 0.7")
     body = data[eol + 1 :]
-    pc = PointCloud.from_fileobj(io.BytesIO(("\n".join(fixed) + "\n").encode() + body))
+    stream: Any = io.BytesIO(("\n".join(fixed) + "\n").encode() + body)
+    pc = PointCloud.from_fileobj(stream)
     for c in "xyz":
         if c not in pc.fields:
             raise InputError(f"{path}: PCD has no field {c!r} (fields: {' '.join(pc.fields)})")

@@ -14,6 +14,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -290,10 +291,10 @@ def _read_ply(path: Path) -> Mesh:
 
 
 def _fan(polys: np.ndarray) -> np.ndarray:
-    polys = list(polys)
-    if polys and all(len(p) == 3 for p in polys):
-        return np.array(np.vstack(polys), dtype=np.int64)
-    out = [[p[0], p[j], p[j + 1]] for p in polys for j in range(1, len(p) - 1)]
+    rows = list(polys)
+    if rows and all(len(p) == 3 for p in rows):
+        return np.array(np.vstack(rows), dtype=np.int64)
+    out = [[p[0], p[j], p[j + 1]] for p in rows for j in range(1, len(p) - 1)]
     return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
@@ -332,7 +333,7 @@ def _write_ply(mesh: Mesh, path: Path) -> None:
 def _read_trimesh(path: Path) -> Mesh:
     import trimesh
 
-    loaded = trimesh.load(str(path), force="mesh", process=False, skip_materials=True)
+    loaded: Any = trimesh.load(str(path), force="mesh", process=False, skip_materials=True)
     return Mesh(np.asarray(loaded.vertices), np.asarray(loaded.faces), path.stem)
 
 

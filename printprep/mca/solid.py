@@ -293,6 +293,7 @@ def _flip_around(
     if mode in ("min", "free"):  # where only one side can act, it acts
         fill |= single_solid_run & np.isfinite(cost_fill)
     if mode == "remove":  # a small hole is filled rather than the element dug out, once per simplex
+        late_filled = np.zeros(tri.n_simplices, bool) if late_filled is None else late_filled
         refill = np.bincount(e_of, weights=~keep[group] & ~solid[t_of] & late_filled[t_of], minlength=k) > 0
         fill |= single_solid_run & (cost_fill <= np.maximum(fill_limit, tot_solid)) & ~refill
     change = ~keep[group] & np.where(solid[t_of], ~fill[e_of], fill[e_of])
