@@ -229,12 +229,15 @@ def _flip_around(
     changes less volume; the exterior counts as an empty run of infinite volume.
     """
     t_of, e_of = _incidence(tri, elements, star)
-    # Fix only elements that share no simplex with a lower-numbered one this round:
+    # Fix only elements that share no simplex with a higher-priority one this round:
     # simultaneous fixes of neighbouring elements undo each other.
+    # Priorities are a fixed random permutation, not the element order: sorted ids run along a
+    # crease, and "lowest id wins" would let only one element of such a chain move per round.
+    priority = np.random.default_rng(len(elements)).permutation(len(elements))
     owner = np.full(tri.n_simplices, len(elements))
-    np.minimum.at(owner, t_of, e_of)
+    np.minimum.at(owner, t_of, priority[e_of])
     free = np.ones(len(elements), bool)
-    free[e_of[owner[t_of] != e_of]] = False
+    free[e_of[owner[t_of] != priority[e_of]]] = False
     keep_pairs = free[e_of]
     t_of, e_of = t_of[keep_pairs], e_of[keep_pairs]
     n_t = tri.n_simplices
