@@ -229,15 +229,13 @@ def _flip_around(
     changes less volume; the exterior counts as an empty run of infinite volume.
     """
     t_of, e_of = _incidence(tri, elements, star)
-    # Fix only elements that share no simplex with a higher-priority one this round:
+    # Fix only elements that share no simplex with a lower-numbered one this round:
     # simultaneous fixes of neighbouring elements undo each other.
-    # Priorities are a fixed random permutation, not the element order: sorted ids run along a
-    # crease, and "lowest id wins" would let only one element of such a chain move per round.
-    priority = np.random.default_rng(len(elements)).permutation(len(elements))
+    # (Random priorities instead of ids were tried: no faster, and worse surfaces on Spot.)
     owner = np.full(tri.n_simplices, len(elements))
-    np.minimum.at(owner, t_of, priority[e_of])
+    np.minimum.at(owner, t_of, e_of)
     free = np.ones(len(elements), bool)
-    free[e_of[owner[t_of] != priority[e_of]]] = False
+    free[e_of[owner[t_of] != e_of]] = False
     keep_pairs = free[e_of]
     t_of, e_of = t_of[keep_pairs], e_of[keep_pairs]
     n_t = tri.n_simplices
@@ -370,34 +368,37 @@ def make_manifold(
     rounds = 0
     flipped = np.zeros(tri.n_simplices, bool)
     late_filled = np.zeros(tri.n_simplices, bool)
+    solid = fill_voids(dual, _shed_flat(tri, solid))
+    near: np.ndarray | None = None  # None: look at the whole surface
+    later = np.zeros(0, np.int64)
     while rounds < max_rounds:
-        filled = fill_voids(dual, _shed_flat(tri, solid))
-        if rounds and (filled == solid).all():
-            break
-        solid = filled
-        near: np.ndarray | None = None
-        later = np.zeros(0, np.int64)
-        while rounds < max_rounds:
-            rounds += 1
-            bad, nominated = _singular(tri, solid, star, near)
-            if len(bad) == 0 and near is not None:
-                bad, nominated = _singular(tri, solid, star, None)  # confirm on the whole surface
-            if len(bad) == 0:
+        rounds += 1
+        bad, nominated = _singular(tri, solid, star, near)
+        later = nominated  # the nominees still singular: they were part of this round's look
+        if len(bad) == 0:
+            filled = fill_voids(dual, _shed_flat(tri, solid))
+            grew = np.nonzero(filled != solid)[0]
+            solid = filled
+            if len(grew):  # filling voids can make new singularities next to them
+                near = np.unique(tri.simplices[grew].ravel())
+            elif near is None:
+                break  # a look at the whole surface found nothing: done
+            else:
+                near = None  # confirm once on the whole surface
+            continue
+        late = rounds > LATE_ROUND  # from then on only carving, which must end
+        for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
+            new = _flip_around(
+                tri, solid, bad, mode=mode, flipped=flipped, star=star, fill_limit=alpha**tri.dim, late_filled=late_filled
+            )
+            if not (new == solid).all():
                 break
-            later = np.union1d(later, nominated)
-            late = rounds > LATE_ROUND  # from then on only carving, which must end
-            for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
-                new = _flip_around(
-                    tri, solid, bad, mode=mode, flipped=flipped, star=star, fill_limit=alpha**tri.dim, late_filled=late_filled
-                )
-                if not (new == solid).all():
-                    break
-            near_bad = np.unique(bad.ravel())
-            new = _shed_flat(tri, new, star.tets(near_bad))
-            changed = np.nonzero(new != solid)[0]
-            flipped[changed] = True
-            if late:
-                late_filled |= new & ~solid
-            near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
-            solid = new
+        near_bad = np.unique(bad.ravel())
+        new = _shed_flat(tri, new, star.tets(near_bad))
+        changed = np.nonzero(new != solid)[0]
+        flipped[changed] = True
+        if late:
+            late_filled |= new & ~solid
+        near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
+        solid = new
     return solid, int((solid != start).sum())
