@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.path import Path as PolyPath
 from scipy.spatial import ConvexHull, QhullError
 
-from printprep.errors import InputError, NotPrintable
+from printprep.errors import InputError
 from printprep.io.atomic import atomic_output
 from printprep.io.meshes import write_mesh
 from printprep.jsonio import dumps
@@ -244,8 +244,3 @@ def write_outputs(
         tmp.write_text(dumps(payload))
     written.append(side)
     return written
-
-
-def ensure_fits(pl: Placement, profile: PrinterProfile) -> None:
-    if not pl.fits:
-        raise NotPrintable(not_fitting_message(pl, profile), details=pl.to_dict())

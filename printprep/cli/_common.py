@@ -54,9 +54,6 @@ def warn(lines: list[str]) -> None:
         err.print(f"[yellow]warning:[/] {line}")
 
 
-def show_progress() -> bool:
-    return sys.stderr.isatty()
-
 
 class Status:
     """A spinner with the current step on stderr when it is a terminal; silent otherwise or with --quiet."""
