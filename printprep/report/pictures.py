@@ -2,8 +2,9 @@
 
 mplot3d is far too slow for tens of thousands of faces, so the views are projected
 here (rotate, cull back faces, sort by depth) and drawn as one 2D PolyCollection
-per view. Only the picture's copy of a large mesh is decimated (PyMeshLab quadric
-edge collapse), so a 1M-face part renders in a few seconds.
+per view. Only the picture's copy of a large mesh is decimated (PyMeshLab vertex
+clustering, or quadric edge collapse when the copy must stay closed), so a 1M-face
+part renders in a few seconds.
 """
 
 from __future__ import annotations
@@ -42,8 +43,15 @@ VIEWS = {
 
 
 def _decimate(v: np.ndarray, f: np.ndarray, target: int, keep_topology: bool) -> tuple[np.ndarray, np.ndarray]:
-    ms = Mesh(v, f).to_meshset()
-    ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=keep_topology, autoclean=True)
+    import pymeshlab
+
+    mesh = Mesh(v, f)
+    ms = mesh.to_meshset()
+    if keep_topology:  # quadric edge collapse: slower (8 s for 490k -> 50k faces), keeps the solid closed
+        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=True, autoclean=True)
+    else:  # vertex clustering for pictures: 0.5 s for 1M faces; a grid cell gives about 2 area / cell^2 faces
+        cell = np.sqrt(2.0 * mesh.area / max(target, 1))
+        ms.meshing_decimation_clustering(threshold=pymeshlab.PercentageValue(100.0 * cell / max(mesh.diagonal, 1e-300)))
     m = ms.current_mesh()
     return m.vertex_matrix(), m.face_matrix()
 
