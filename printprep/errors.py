@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PrintprepError", "InputError", "NotPrintable", "BackendError", "Cancelled"]
+__all__ = ["PrintprepError", "InputError", "NotPrintable", "BackendError", "Cancelled", "first_line"]
 
 
 class PrintprepError(Exception):
@@ -43,3 +43,9 @@ class Cancelled(PrintprepError):
     """The user interrupted the work (Ctrl-C or SIGTERM)."""
 
     exit_code = 130
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (at most 160 characters), or its type's name."""
+    text = str(exc).strip().splitlines()
+    return text[0][:160] if text and text[0] else type(exc).__name__

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from printprep.errors import InputError
+from printprep.errors import InputError, first_line
 from printprep.io.atomic import check_readable
 
 __all__ = ["Cloud", "read_cloud", "CLOUD_EXTENSIONS", "merge_duplicates"]
@@ -67,16 +67,9 @@ def read_cloud(path: Path | str) -> Cloud:
         raw, fmt, organized = reader(path)
     except InputError:
         raise
-    except (ValueError, KeyError, IndexError, TypeError, OSError, EOFError, UnicodeError) as exc:
-        raise InputError(f"{path}: not a readable {ext[1:].upper()} cloud ({_short(exc)})") from exc
     except Exception as exc:  # third-party readers raise their own types (pydantic, struct, ...)
-        raise InputError(f"{path}: not a readable {ext[1:].upper()} cloud ({_short(exc)})") from exc
+        raise InputError(f"{path}: not a readable {ext[1:].upper()} cloud ({first_line(exc)})") from exc
     return _finish(raw, path=path, fmt=fmt, organized=organized)
-
-
-def _short(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return (text[0][:160] if text else type(exc).__name__) or type(exc).__name__
 
 
 NEAR_DUPLICATE = 1e-9  # x the cloud's largest extent: closer points are one point
@@ -168,27 +161,9 @@ def _read_text(path: Path) -> tuple[np.ndarray, str, None]:
 
 # -- PLY ----------------------------------------------------------------------
 def _read_ply(path: Path) -> tuple[np.ndarray, str, tuple[int, int] | None]:
-    import plyfile
+    from printprep.io.meshes import load_ply
 
-    with path.open("rb") as fh:
-        head = fh.read(8)
-        if not head.startswith(b"ply"):
-            raise InputError(f"{path}: not a PLY file (no 'ply' magic line)")
-        fh.seek(0)
-        data = fh.read()
-    if b"\r\n" in data[:2048] and b"format ascii" in data[:2048]:
-        data = data.replace(b"\r\n", b"\n")  # Windows copies of ASCII PLY
-    try:
-        ply = plyfile.PlyData.read(io.BytesIO(data))
-    except plyfile.PlyParseError as exc:
-        raise InputError(f"{path}: malformed PLY ({_short(exc)})") from exc
-    if "vertex" not in ply:
-        raise InputError(f"{path}: PLY has no 'vertex' element")
-    vert = ply["vertex"].data
-    missing = [c for c in "xyz" if c not in vert.dtype.names]
-    if missing:
-        raise InputError(f"{path}: PLY vertex element lacks {', '.join(missing)}")
-    pts = np.column_stack([vert["x"], vert["y"], vert["z"]]).astype(np.float64)
+    ply, pts = load_ply(path)
     organized = None
     for el in ply.elements:
         if el.name == "range_grid":

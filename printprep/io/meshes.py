@@ -9,6 +9,7 @@ and 3MF through trimesh. Every writer is atomic.
 
 from __future__ import annotations
 
+import io
 import re
 import struct
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from printprep.errors import InputError
+from printprep.errors import InputError, first_line
 from printprep.io.atomic import atomic_output, check_readable
 from printprep.mesh import Mesh, face_normals
 
@@ -45,7 +46,7 @@ def read_mesh(path: Path | str) -> tuple[Mesh, str]:
     except InputError:
         raise
     except Exception as exc:  # third-party parsers raise anything
-        raise InputError(f"{path}: not a readable {ext[1:].upper()} mesh ({_short(exc)})") from exc
+        raise InputError(f"{path}: not a readable {ext[1:].upper()} mesh ({first_line(exc)})") from exc
     if len(mesh.faces) == 0:
         raise InputError(f"{path}: the file holds no faces")
     if not np.isfinite(mesh.vertices).all():
@@ -70,11 +71,6 @@ def write_mesh(mesh: Mesh, path: Path | str, fmt: str | None = None) -> Path:
     with atomic_output(path) as tmp:
         spec.writer(mesh, tmp)
     return path
-
-
-def _short(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0][:160] if text and text[0] else type(exc).__name__
 
 
 # -- STL ----------------------------------------------------------------------
@@ -141,7 +137,7 @@ def _read_stl_ascii(path: Path) -> Mesh:
     try:
         corners = np.array(found, dtype=np.float64).reshape(-1, 3)
     except ValueError as exc:
-        raise InputError(f"{path}: ASCII STL has a non-numeric vertex ({_short(exc)})") from exc
+        raise InputError(f"{path}: ASCII STL has a non-numeric vertex ({first_line(exc)})") from exc
     if len(corners) % 3:
         warnings.append(f"ASCII STL: {len(corners) % 3} vertices of an incomplete facet dropped")
         corners = corners[: len(corners) // 3 * 3]
@@ -263,22 +259,30 @@ def _write_off(mesh: Mesh, path: Path) -> None:
 
 
 # -- PLY ----------------------------------------------------------------------
-def _read_ply(path: Path) -> Mesh:
+def load_ply(path: Path) -> tuple[Any, np.ndarray]:
+    """(plyfile.PlyData, (n, 3) float64 vertices) of a PLY file; also used for PLY clouds."""
     import plyfile
 
     data = path.read_bytes()
     if not data.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (no 'ply' magic line)")
-    if b"format ascii" in data[:512]:
-        data = data.replace(b"\r\n", b"\n")
-    import io
-
+    if b"\r\n" in data[:2048] and b"format ascii" in data[:2048]:
+        data = data.replace(b"\r\n", b"\n")  # Windows copies of ASCII PLY
     try:
         ply = plyfile.PlyData.read(io.BytesIO(data))
     except plyfile.PlyParseError as exc:
-        raise InputError(f"{path}: malformed PLY ({_short(exc)})") from exc
-    v = ply["vertex"].data
-    vertices = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+        raise InputError(f"{path}: malformed PLY ({first_line(exc)})") from exc
+    if "vertex" not in ply:
+        raise InputError(f"{path}: PLY has no 'vertex' element")
+    vert = ply["vertex"].data
+    missing = [c for c in "xyz" if c not in vert.dtype.names]
+    if missing:
+        raise InputError(f"{path}: PLY vertex element lacks {', '.join(missing)}")
+    return ply, np.column_stack([vert["x"], vert["y"], vert["z"]]).astype(np.float64)
+
+
+def _read_ply(path: Path) -> Mesh:
+    ply, vertices = load_ply(path)
     tris: list[np.ndarray] = []
     for el in ply.elements:
         if el.name == "face":
