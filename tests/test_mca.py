@@ -98,14 +98,14 @@ def test_auto_cube_volume() -> None:
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's engraved letters (p99 1.2% of the diagonal)")
+@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's 0.5 mm deep engraved letters at 20k points (p99 1.16% of the diagonal)")
 def test_auto_cube_surface_follows_engraving() -> None:
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
     assert p99 < 0.004
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a few points in concave creases lie up to ~1% of the diagonal inside the solid")
+@pytest.mark.xfail(strict=True, reason="known gap: 19 of 20k points in concave creases lie up to 0.77% of the diagonal inside the solid")
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
     pts, truth = spot_20k
     _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)

@@ -36,6 +36,10 @@ PLANAR_TOLERANCE = 1e-4  # thickness / bounding-box diagonal below which a cloud
 REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
 MIN_POINTS = 4
 BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large holes were bridged
+# Uncovering points buried under creases (solid.uncover): an apex deeper than this many point
+# spacings under a boundary facet, at most this share of alpha, under a simplex whose circumradius
+# exceeds this many spacings (measured on Spot and the 20 mm cube, benchmarks/README.md)
+UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 1.0, 0.5, 1.5
 
 Progress = Callable[[str], None]
 
@@ -232,10 +236,13 @@ def extract(
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value)
+        mask, uncovered = S.uncover(
+            tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
+        )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold
         mask, dropped = S.drop_small_regions(dual, mask, tri.size, min_region)
-        stats.update(simplices_flipped=flipped, regions_dropped=dropped)
+        stats.update(simplices_flipped=flipped, simplices_uncovered=uncovered, regions_dropped=dropped)
     else:
         mask = S.paper_solid(tri, value)
         if hole_threshold > 0:

@@ -26,7 +26,7 @@ from scipy.sparse.csgraph import connected_components
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
 
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
-__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "drop_small_regions"]
+__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "uncover", "drop_small_regions"]
 
 
 @dataclass
@@ -402,3 +402,65 @@ def make_manifold(
         near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
         solid = new
     return solid, int((solid != start).sum())
+
+
+# -- uncovering buried points ---------------------------------------------
+def _open_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(len(tets), dim+1) which facets of each simplex face a non-solid simplex or the hull."""
+    nb = tri.neighbors[tets]
+    return ~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
+
+
+def uncover(
+    tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000
+) -> tuple[np.ndarray, int]:
+    """Remove the boundary simplices that bridge over points lying under the surface.
+
+    A global alpha bridges creases and grooves narrower than itself, and the points
+    sampled at their bottom stay buried inside the solid. A solid simplex with one
+    boundary facet whose opposite vertex (its apex) is not on the surface is removed
+    when it is larger than the sampling (circumradius above ``min_radius``) and its apex
+    lies more than ``depth`` and at most ``max_height`` under the facet (cloud units):
+    the facet becomes the tent through the apex, which keeps a closed 2-manifold closed
+    and manifold. Removals in one round share no vertex, so they cannot interfere; the
+    deepest go first. No flat simplex is ever exposed. Returns (solid, simplices removed).
+    """
+    s, nb_all = tri.simplices, tri.neighbors
+    solid = solid.copy()
+    t_b, j_b = np.nonzero(solid[:, None] & _open_facets(tri, solid, np.arange(tri.n_simplices)))
+    on_surface = np.zeros(len(tri.coords), bool)
+    on_surface[s[t_b[:, None], FACET_OTHERS[tri.dim][j_b]].ravel()] = True
+    cand = np.unique(t_b)
+    lo, hi = depth / tri.scale, max_height / tri.scale
+    removed = 0
+    for _ in range(max_rounds):
+        cand = cand[solid[cand] & (tri.radius[cand] > min_radius) & ~tri.flat[cand]]
+        open_ = _open_facets(tri, solid, cand)
+        j = np.argmax(open_, axis=1)
+        nbs = nb_all[cand]
+        exposes_flat = (~open_ & np.where(nbs >= 0, tri.flat[np.maximum(nbs, 0)], False)).any(axis=1)
+        ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]] & ~exposes_flat
+        cand, j = cand[ok], j[ok]
+        facet = tri.coords[s[cand[:, None], FACET_OTHERS[tri.dim][j]]]
+        if tri.dim == 3:
+            area = 0.5 * np.linalg.norm(np.cross(facet[:, 1] - facet[:, 0], facet[:, 2] - facet[:, 0]), axis=1)
+        else:
+            area = np.linalg.norm(facet[:, 1] - facet[:, 0], axis=1)
+        height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
+        deep = (height > lo) & (height <= hi)
+        cand, height = cand[deep], height[deep]
+        if len(cand) == 0:
+            break
+        # an independent set: each vertex goes to its deepest candidate
+        rank = np.empty(len(cand), np.int64)
+        rank[np.argsort(-height, kind="stable")] = np.arange(len(cand))
+        owner = np.full(len(tri.coords), len(cand))
+        np.minimum.at(owner, s[cand].ravel(), np.repeat(rank, s.shape[1]))
+        chosen = (owner[s[cand]] == rank[:, None]).all(axis=1)
+        go = cand[chosen]
+        solid[go] = False
+        on_surface[s[go].ravel()] = True
+        removed += len(go)
+        nxt = nb_all[go].ravel()
+        cand = np.unique(np.concatenate([cand[~chosen], nxt[nxt >= 0]]))
+    return solid, removed
