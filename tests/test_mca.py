@@ -156,3 +156,28 @@ def test_extreme_scales_mesh_the_same(scale: float) -> None:
     assert len(res.mesh.faces) == len(ref.mesh.faces)
     assert res.alpha == pytest.approx(ref.alpha * scale, rel=1e-6)
     assert res.mesh.volume == pytest.approx(ref.mesh.volume * scale**3, rel=1e-6)
+
+
+def _carve_by_components(dual, alpha: float) -> np.ndarray:
+    """Carving written plainly: the component of the exterior through facets wider than alpha."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    m, h = dual.pair_r > alpha, dual.hull_r > alpha
+    rows = np.concatenate([dual.pair_a[m], dual.hull_t[h]])
+    cols = np.concatenate([dual.pair_b[m], np.full(int(h.sum()), dual.n)])
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(dual.n + 1, dual.n + 1))
+    _, labels = connected_components(graph.tocsr(), directed=False)
+    return labels[: dual.n] != labels[dual.n]
+
+
+@pytest.mark.parametrize("name", ["c3d_spot.obj", "trimesh_20mm-xyz-cube.stl"])
+def test_carving_by_escape_radius_equals_components(name: str) -> None:
+    """One maximum spanning tree gives the same solid as a components pass, at every alpha."""
+    from printprep.mca.solid import carve
+
+    pts, _ = surface_sample(name, 5_000)
+    an = analyse(pts)
+    alphas = np.concatenate([an.spec.radii[:: len(an.spec.radii) // 40], [an.spec.min, an.spec.max], an.spacing * np.arange(1, 12)])
+    for alpha in alphas:
+        np.testing.assert_array_equal(carve(an.dual, alpha), _carve_by_components(an.dual, alpha))

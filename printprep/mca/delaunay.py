@@ -6,7 +6,9 @@ Points are centred and scaled to unit size before Qhull sees them (coordinates o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
@@ -106,8 +108,23 @@ def triangulate(points: np.ndarray, *, planar: bool, frame: tuple[np.ndarray, np
     return Triangulation(dim, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat)
 
 
+CHUNK = 1 << 15  # rows per block of the per-simplex formulas: their temporaries stay in cache (5x faster)
+
+
+def _by_chunks(fn: Callable[..., Any], rows: np.ndarray, *args: Any) -> Any:
+    """``fn(*args, rows)`` evaluated block by block and concatenated (one array or a tuple)."""
+    parts = [fn(*args, rows[i : i + CHUNK]) for i in range(0, max(len(rows), 1), CHUNK)]
+    if isinstance(parts[0], tuple):
+        return tuple(np.concatenate(p) for p in zip(*parts))
+    return np.concatenate(parts)
+
+
 def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Circumradius, size and flatness of every simplex (normalised units)."""
+    return _by_chunks(_circumradii_block, simplices, coords)  # type: ignore[no-any-return]
+
+
+def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     a = coords[simplices[:, 0]]
     edges = [coords[simplices[:, k]] - a for k in range(1, simplices.shape[1])]
     longest = np.max([np.einsum("ij,ij->i", e, e) for e in edges], axis=0) ** 0.5
@@ -136,6 +153,10 @@ def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray,
 
 def facet_radius(coords: np.ndarray, facets: np.ndarray) -> np.ndarray:
     """Circumradius of triangle facets (3D) or half length of edge facets (2D)."""
+    return _by_chunks(_facet_radius_block, facets, coords)  # type: ignore[no-any-return]
+
+
+def _facet_radius_block(coords: np.ndarray, facets: np.ndarray) -> np.ndarray:
     if facets.shape[1] == 2:
         return 0.5 * np.linalg.norm(coords[facets[:, 1]] - coords[facets[:, 0]], axis=1)
     a = coords[facets[:, 0]]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
 
@@ -39,6 +39,15 @@ class Dual:
     hull_t: np.ndarray
     hull_r: np.ndarray
     n: int
+    _escape: np.ndarray | None = None
+
+    @property
+    def escape(self) -> np.ndarray:
+        """(n,) for each simplex, the widest passage to the exterior: the largest alpha at
+        which carving reaches it (the maximum over paths of the smallest facet radius)."""
+        if self._escape is None:
+            self._escape = _escape_radius(self)
+        return self._escape
 
 
 def dual_graph(tri: Triangulation) -> Dual:
@@ -52,19 +61,44 @@ def dual_graph(tri: Triangulation) -> Dual:
     return Dual(t_idx[~hull], other[~hull], radius[~hull], t_idx[hull], radius[hull], len(nb))
 
 
-def _outside_component(n: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Mask of the nodes 0..n-1 in the same component as node n (the exterior)."""
-    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n + 1, n + 1)).tocsr()
-    _, labels = connected_components(graph, directed=False)
-    return labels[:n] == labels[n]
+def _escape_radius(dual: Dual) -> np.ndarray:
+    """Widest-path values from the exterior (node n) by a maximum spanning tree.
+
+    The widest path between two nodes runs along the maximum spanning tree, so one
+    tree and one pass of pointer jumping down it give every simplex's value: carving
+    at any alpha is then a comparison (``carve``), instead of a connected-components
+    pass per alpha.
+    """
+    n = dual.n
+    hull_r = np.full(n, -np.inf)
+    np.maximum.at(hull_r, dual.hull_t, dual.hull_r)
+    hull_t = np.nonzero(hull_r > -np.inf)[0]
+    r = np.concatenate([dual.pair_r, hull_r[hull_t]])
+    finite = np.isfinite(r)
+    cap = 2.0 * (r[finite].max() if finite.any() else 1.0) + 1.0  # degenerate facets pass at any alpha
+    weight = -np.minimum(r, cap)  # negative and never zero (scipy drops zero weights): maximum tree
+    rows = np.concatenate([dual.pair_a, hull_t])
+    cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
+    tree = minimum_spanning_tree(coo_matrix((weight, (rows, cols)), shape=(n + 1, n + 1)).tocsr()).tocoo()
+    _, parent = breadth_first_order(tree, n, directed=False)
+    up = np.full(n + 1, np.inf)  # the facet radius on the way to the parent
+    child = np.where(parent[tree.row] == tree.col, tree.row, tree.col)
+    up[child] = -tree.data
+    up[child] = np.where(up[child] >= cap, np.inf, up[child])
+    parent[n] = n
+    parent[parent < 0] = n  # not connected: cannot happen (every facet is an edge), kept safe
+    while True:  # pointer jumping: up[v] = smallest radius from v to ancestor parent[v]
+        up = np.minimum(up, up[parent])
+        nxt = parent[parent]
+        if (nxt == parent).all():
+            break
+        parent = nxt
+    return up[:n]
 
 
 def carve(dual: Dual, alpha: float) -> np.ndarray:
     """Solid mask: every simplex not reachable from outside through facets wider than alpha."""
-    m, h = dual.pair_r > alpha, dual.hull_r > alpha
-    rows = np.concatenate([dual.pair_a[m], dual.hull_t[h]])
-    cols = np.concatenate([dual.pair_b[m], np.full(int(h.sum()), dual.n)])
-    return ~_outside_component(dual.n, rows, cols)
+    return dual.escape <= alpha
 
 
 def paper_solid(tri: Triangulation, alpha: float) -> np.ndarray:
