@@ -128,14 +128,14 @@ def fill_voids(dual: Dual, solid: np.ndarray, max_size: float = np.inf, size: np
 
 def solid_components(dual: Dual, solid: np.ndarray) -> tuple[int, np.ndarray]:
     """Connected regions of solid simplices (through shared facets); labels -1 for non-solid."""
+    index = np.cumsum(solid) - 1  # solid simplices numbered 0..k-1: the graph holds only them
+    k = int(solid.sum())
+    if k == 0:
+        return 0, np.full(len(solid), -1)
     m = solid[dual.pair_a] & solid[dual.pair_b]
-    graph = coo_matrix((np.ones(int(m.sum()), np.int8), (dual.pair_a[m], dual.pair_b[m])), shape=(dual.n, dual.n))
-    _, labels = connected_components(graph.tocsr(), directed=False)
-    labels = np.where(solid, labels, -1)
-    uniq, labels_c = np.unique(labels, return_inverse=True)
-    has_empty = bool(len(uniq)) and uniq[0] == -1
-    labels_c = labels_c - (1 if has_empty else 0)
-    return len(uniq) - int(has_empty), np.where(solid, labels_c, -1)
+    graph = coo_matrix((np.ones(int(m.sum()), np.int8), (index[dual.pair_a[m]], index[dual.pair_b[m]])), shape=(k, k))
+    count, labels = connected_components(graph.tocsr(), directed=False)
+    return int(count), np.where(solid, labels[np.maximum(index, 0)], -1)
 
 
 def drop_small_regions(dual: Dual, solid: np.ndarray, size: np.ndarray, min_size: float) -> tuple[np.ndarray, int]:
@@ -221,8 +221,10 @@ class _VertexStar:
 
     def __init__(self, tri: Triangulation) -> None:
         flat = tri.simplices.ravel()
-        self.order = np.argsort(flat, kind="stable") // tri.simplices.shape[1]
-        self.ptr = np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=len(tri.coords)))])
+        owner = np.repeat(np.arange(tri.n_simplices), tri.simplices.shape[1])
+        # a vertex-by-simplex CSR matrix: scipy's counting sort, 4x faster than argsort here
+        table = coo_matrix((np.ones(len(flat), np.int8), (flat, owner)), shape=(len(tri.coords), tri.n_simplices)).tocsr()
+        self.order, self.ptr = table.indices.astype(np.int64), table.indptr.astype(np.int64)
 
     def tets(self, vertices: np.ndarray) -> np.ndarray:
         start, stop = self.ptr[vertices], self.ptr[vertices + 1]
