@@ -115,7 +115,7 @@ def _by_chunks(fn: Callable[..., Any], rows: np.ndarray, *args: Any) -> Any:
     """``fn(*args, rows)`` evaluated block by block and concatenated (one array or a tuple)."""
     parts = [fn(*args, rows[i : i + CHUNK]) for i in range(0, max(len(rows), 1), CHUNK)]
     if isinstance(parts[0], tuple):
-        return tuple(np.concatenate(p) for p in zip(*parts))
+        return tuple(np.concatenate(p) for p in zip(*parts, strict=True))
     return np.concatenate(parts)
 
 

@@ -20,6 +20,7 @@ from printprep.mesh import Mesh, face_normals
 __all__ = ["render_views", "picture_mesh", "VIEWS", "FIGURE_PX", "THUMB_PX"]
 
 MAX_PICTURE_FACES = 40_000
+SIMPLIFY_SHARE = 5e-4  # a closed mesh's analysis copy moves by less than this share of the diagonal
 DPI = 100
 FIGURE_PX = (1400, 380)
 THUMB_PX = (240, 200)
@@ -56,11 +57,25 @@ def _decimate(v: np.ndarray, f: np.ndarray, target: int, keep_topology: bool) ->
     return m.vertex_matrix(), m.face_matrix()
 
 
+def _simplified(mesh: Mesh) -> Mesh:
+    """A closed mesh simplified by manifold3d within SIMPLIFY_SHARE of its diagonal (0.4 s for
+    495k -> 70k faces, against 10 s for PyMeshLab's quadric collapse to 50k), or the mesh itself
+    when manifold3d does not take it as a closed manifold."""
+    man = mesh.to_manifold()
+    if man.status().name != "NoError" or man.volume() <= 0:
+        return mesh
+    return Mesh.from_manifold(man.simplify(SIMPLIFY_SHARE * mesh.diagonal), mesh.name)
+
+
 def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topology: bool = False) -> Mesh:
     """The mesh itself, or a decimated copy (for drawing, or analyses at print resolution)
     when it has more than ``max_faces`` faces."""
     if len(mesh.faces) <= max_faces:
         return mesh
+    if keep_topology:
+        mesh = _simplified(mesh)
+        if len(mesh.faces) <= max_faces:
+            return mesh
     try:
         v, f = backend.isolated("decimation", _decimate, mesh.vertices, mesh.faces, max_faces, keep_topology)
         return Mesh(v, f, mesh.name)
