@@ -53,32 +53,44 @@ def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
         os._exit(0)
 
 
+class Pending:
+    """A call running in a forked child; ``result()`` waits for it."""
+
+    def __init__(self, step: str, func: Callable[..., Any], *args: Any) -> None:
+        ctx = mp.get_context("fork")
+        self.step = step
+        self._conn, child = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_child, args=(child, func, args), daemon=True)
+        self._proc.start()
+        child.close()
+
+    def result(self) -> Any:
+        """The call's value; a crash or an exception in the child is a BackendError."""
+        proc = self._proc
+        try:
+            data = self._conn.recv_bytes()
+        except EOFError:
+            data = None
+        except KeyboardInterrupt:
+            proc.kill()
+            proc.join()
+            raise
+        finally:
+            self._conn.close()
+        proc.join()
+        if data is None:
+            code = proc.exitcode
+            how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+            raise BackendError(f"{self.step} crashed inside PyMeshLab ({how}); the input files are untouched")
+        result = pickle.loads(data)
+        if result[0] != "ok":
+            raise BackendError(f"{self.step} failed in PyMeshLab: {result[1]}")
+        return result[1]
+
+
 def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
     """Run ``func(*args)`` in a forked child; a crash or an exception is a BackendError."""
-    ctx = mp.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(child, func, args), daemon=True)
-    proc.start()
-    child.close()
-    try:
-        data = parent.recv_bytes()
-    except EOFError:
-        data = None
-    except KeyboardInterrupt:
-        proc.kill()
-        proc.join()
-        raise
-    finally:
-        parent.close()
-    proc.join()
-    if data is None:
-        code = proc.exitcode
-        how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
-        raise BackendError(f"{step} crashed inside PyMeshLab ({how}); the input files are untouched")
-    result = pickle.loads(data)
-    if result[0] != "ok":
-        raise BackendError(f"{step} failed in PyMeshLab: {result[1]}")
-    return result[1]
+    return Pending(step, func, *args).result()
 
 
 # -- the calls (each runs in the child) ---------------------------------------
@@ -101,10 +113,16 @@ def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[dic
     return topo, (_self_intersections(v, f) if self_intersections else None)
 
 
-def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[dict[str, Any], np.ndarray | None]:
-    """Topological measures and the self-intersecting faces in one child process (one fork)."""
+def start_checks(mesh: Mesh, *, self_intersections: bool = True) -> Pending:
+    """Topological measures and the self-intersecting faces, started in one child process
+    (one fork) while the caller goes on; ``.result()`` gives (measures, faces or None)."""
     _guard(mesh, "validation")
-    return isolated("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
+    return Pending("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
+
+
+def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[dict[str, Any], np.ndarray | None]:
+    """``start_checks`` and wait."""
+    return start_checks(mesh, self_intersections=self_intersections).result()  # type: ignore[no-any-return]
 
 
 def _repair(v: np.ndarray, f: np.ndarray, steps: list[tuple[str, dict[str, Any]]]) -> tuple[np.ndarray, np.ndarray]:

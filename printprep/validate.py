@@ -117,6 +117,10 @@ def _manifold_check(mesh: Mesh) -> tuple[str, float]:
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     """Every printability check, with counts; see the module docstring."""
     v, f = mesh.vertices, mesh.faces
+    try:  # PyMeshLab works in a child on the other core while the checks below run here
+        pending: backend.Pending | None = backend.start_checks(mesh, self_intersections=self_intersections)
+    except InputError:  # coordinates PyMeshLab must not see: counted as unknown, a failed check
+        pending = None
     diag = mesh.diagonal
     topo = edge_topology(f, len(v))
     counts = topo["counts"]
@@ -137,19 +141,17 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     bad_edge = counts[edge_face] != 2
     open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
     inverted = int(((shell_vol < 0) & ~open_shell).sum())
-    pml: dict[str, Any] = {}
-    nm_vertices = si = -1
-    try:
-        pml, si_faces = backend.checks(mesh, self_intersections=self_intersections)
-        nm_vertices = int(pml["non_two_manifold_vertices"])
-        si = -1 if si_faces is None else int(si_faces.sum())
-    except InputError:  # coordinates PyMeshLab must not see: counted as unknown, a failed check
-        pass
     status, man_volume = _manifold_check(mesh)
     used = np.unique(f)
     euler = int(len(used) - len(counts) + len(f))
     closed = boundary == 0 and nm_edges == 0
     genus = (2 * n_shells - euler) // 2 if closed else None
+    pml: dict[str, Any] = {}
+    nm_vertices = si = -1
+    if pending is not None:
+        pml, si_faces = pending.result()
+        nm_vertices = int(pml["non_two_manifold_vertices"])
+        si = -1 if si_faces is None else int(si_faces.sum())
     checks = [
         Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
               f"manifold3d status {status}, volume {man_volume:.6g} mm^3",
