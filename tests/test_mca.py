@@ -181,3 +181,26 @@ def test_carving_by_escape_radius_equals_components(name: str) -> None:
     alphas = np.concatenate([an.spec.radii[:: len(an.spec.radii) // 40], [an.spec.min, an.spec.max], an.spacing * np.arange(1, 12)])
     for alpha in alphas:
         np.testing.assert_array_equal(carve(an.dual, alpha), _carve_by_components(an.dual, alpha))
+
+
+def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
+    """Tent removals: fewer points deep inside, and the surface still a closed 2-manifold."""
+    from printprep.analysis.deviation import point_mesh_distance
+    from printprep.mca import _compact, _perturbed
+    from printprep.mca import solid as S
+
+    pts, truth = spot_20k
+    an = analyse(pts)
+    alpha = extract(an).alpha
+    before, _ = S.make_manifold(an.tri, an.dual, S.carve(an.dual, alpha), alpha=alpha)
+    after, removed = S.uncover(an.tri, before, depth=an.spacing, min_radius=1.5 * an.spacing, max_height=0.5 * alpha)
+    assert removed > 0 and not (after & ~before).any()  # only removals
+    deep = []
+    for mask in (before, after):
+        faces = S.boundary_facets(an.tri, mask)
+        assert len(S.singular_edges(faces, len(an.points))) == 0
+        assert len(S.singular_vertices(faces, len(an.points))) == 0
+        mesh, _ = _compact(_perturbed(an), faces, "spot")
+        assert mesh.to_manifold().status().name == "NoError"
+        deep.append(int((point_mesh_distance(mesh, an.points) > 0.005 * truth.scale).sum()))
+    assert deep[1] < deep[0] / 3, deep

@@ -38,7 +38,8 @@ MIN_POINTS = 4
 BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large holes were bridged
 # Uncovering points buried under creases (solid.uncover): an apex deeper than this many point
 # spacings under a boundary facet, at most this share of alpha, under a simplex whose circumradius
-# exceeds this many spacings (measured on Spot and the 20 mm cube, benchmarks/README.md)
+# exceeds this many spacings (chosen on Spot and the 20 mm cube: deeper or looser settings uncover more
+# points but roughen the surface past the 0.4%-of-diagonal bar)
 UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 1.0, 0.5, 1.5
 
 Progress = Callable[[str], None]
