@@ -204,3 +204,31 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
         assert mesh.to_manifold().status().name == "NoError"
         deep.append(int((point_mesh_distance(mesh, an.points) > 0.005 * truth.scale).sum()))
     assert deep[1] < deep[0] / 3, deep
+
+
+@pytest.mark.parametrize("cloud", ["spot", "cube", "grid", "planar"])
+def test_qhull_options_give_scipys_default_triangulation(cloud: str) -> None:
+    """Q5 (no outer-plane correction) must not change a single simplex."""
+    from scipy.spatial import Delaunay
+
+    from printprep.mca.delaunay import QHULL_OPTIONS
+
+    if cloud == "spot":
+        pts, _ = surface_sample("c3d_spot.obj", 8_000)
+    elif cloud == "cube":
+        pts, _ = surface_sample("trimesh_20mm-xyz-cube.stl", 8_000)
+    elif cloud == "grid":  # exactly cospherical and coplanar everywhere
+        g = np.arange(12.0)
+        pts = np.stack(np.meshgrid(g, g, g), axis=-1).reshape(-1, 3)
+    else:
+        pts = np.column_stack([np.random.default_rng(4).random((3_000, 2)), np.zeros(3_000)])
+    tri = analyse(pts).tri  # the planar cloud is triangulated in its plane (2D)
+    assert tri.dim == (2 if cloud == "planar" else 3)
+    ref = Delaunay(tri.coords)  # scipy's defaults, on the same (perturbed) coordinates
+
+    def canonical(s: np.ndarray) -> np.ndarray:
+        s = np.sort(s, axis=1)
+        return s[np.lexsort(s.T[::-1])]
+
+    assert "Q5" in QHULL_OPTIONS
+    np.testing.assert_array_equal(canonical(tri.simplices), canonical(ref.simplices.astype(np.int64)))

@@ -23,6 +23,10 @@ FACET_OTHERS = {
     2: np.array([[1, 2], [0, 2], [0, 1]]),
     3: np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]),
 }
+# scipy's default Delaunay options plus Q5: Qhull skips correcting the facets' outer planes at the end
+# (a precision bookkeeping step). The triangulation is the same simplex for simplex (tested), 1.46x faster:
+# 14.5 s -> 9.95 s for 270k points of Spot, 1.71 s -> 1.28 s for 50k of the 20 mm cube.
+QHULL_OPTIONS = "Qbb Qc Qz Q12 Q5"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
 PERTURBATION = 1e-10  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
@@ -98,7 +102,7 @@ def triangulate(points: np.ndarray, *, planar: bool, frame: tuple[np.ndarray, np
     rng = np.random.default_rng(PERTURBATION_SEED)
     coords = coords + rng.uniform(-PERTURBATION, PERTURBATION, coords.shape)
     try:
-        tri = Delaunay(coords)
+        tri = Delaunay(coords, qhull_options=QHULL_OPTIONS)
     except QhullError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else "QhullError"
         raise BackendError(f"Qhull could not triangulate the cloud ({first})") from exc
