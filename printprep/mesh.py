@@ -54,7 +54,12 @@ class Mesh:
     @property
     def bounds(self) -> np.ndarray:
         """(2, 3) min and max corner of the referenced vertices."""
-        used = self.vertices[np.unique(self.faces)] if len(self.faces) else self.vertices
+        if len(self.faces):
+            mask = np.zeros(len(self.vertices), bool)
+            mask[self.faces.ravel()] = True
+            used = self.vertices[mask]
+        else:
+            used = self.vertices
         if len(used) == 0:
             return np.zeros((2, 3))
         return np.array([used.min(axis=0), used.max(axis=0)])

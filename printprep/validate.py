@@ -65,24 +65,40 @@ class Validation:
 
 def edge_topology(faces: np.ndarray, n_vertices: int) -> dict[str, np.ndarray]:
     """Per undirected edge: vertices, face count, and whether two faces run it the same way."""
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
+    a = faces.ravel().astype(np.int64)
+    b = np.roll(faces, -1, axis=1).ravel().astype(np.int64)
     n = np.int64(max(n_vertices, 1))
+    if len(a) == 0:
+        return {"edges": np.zeros((0, 2), np.int64), "counts": np.zeros(0, np.int64),
+                "face_of_halfedge_edge": np.zeros(0, np.int64), "same_way": np.zeros(0, bool)}
     undirected = np.minimum(a, b) * n + np.maximum(a, b)
-    directed = a * n + b
-    edges, inverse, counts = np.unique(undirected, return_inverse=True, return_counts=True)
-    d_uniq, d_counts = np.unique(directed, return_counts=True)
-    same_way = np.zeros(len(edges), bool)
-    dup_directed = d_uniq[d_counts > 1]
-    if len(dup_directed):
-        und = np.minimum(dup_directed // n, dup_directed % n) * n + np.maximum(dup_directed // n, dup_directed % n)
-        same_way[np.searchsorted(edges, und)] = True
+    # one sort: half-edges keyed by undirected edge and direction; a repeated key is two faces
+    # running an edge the same way
+    keyed, key_inverse, key_counts = np.unique(undirected * 2 + (a > b), return_inverse=True, return_counts=True)
+    und = keyed >> 1  # sorted
+    first = np.concatenate([[True], und[1:] != und[:-1]])
+    edges = und[first]
+    edge_of_key = np.cumsum(first) - 1
+    counts = np.bincount(edge_of_key, weights=key_counts, minlength=len(edges)).astype(np.int64)
+    inverse = edge_of_key[key_inverse.ravel()]
+    same_way = np.bincount(edge_of_key, weights=key_counts > 1, minlength=len(edges)) > 0
     return {
         "edges": np.column_stack([edges // n, edges % n]),
         "counts": counts,
         "face_of_halfedge_edge": inverse,
         "same_way": same_way,
     }
+
+
+def _distinct_faces(faces: np.ndarray, n_vertices: int) -> int:
+    """Faces that differ as vertex sets (a face and its copy in another order count once)."""
+    if len(faces) == 0:
+        return 0
+    f = np.sort(faces, axis=1).astype(np.int64)
+    n = max(n_vertices, 1)
+    if n < 2_000_000:  # n**3 < 2**63: one integer key per face
+        return len(np.unique((f[:, 0] * n + f[:, 1]) * n + f[:, 2]))
+    return len(np.unique(f, axis=0))
 
 
 def shell_labels(mesh: Mesh) -> tuple[int, np.ndarray]:
@@ -131,8 +147,7 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     with np.errstate(over="ignore", invalid="ignore"):
         areas = face_areas(v, f)
         degenerate = int((repeated | ~(areas > DEGENERATE_AREA * diag**2)).sum())
-    sorted_faces = np.sort(f, axis=1)
-    duplicates = len(f) - len(np.unique(sorted_faces, axis=0))
+    duplicates = len(f) - _distinct_faces(f, len(v))
     n_shells, labels = shell_labels(mesh)
     with np.errstate(over="ignore", invalid="ignore"):
         shell_vol = shell_volumes(mesh, labels, n_shells)
@@ -142,8 +157,9 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
     inverted = int(((shell_vol < 0) & ~open_shell).sum())
     status, man_volume = _manifold_check(mesh)
-    used = np.unique(f)
-    euler = int(len(used) - len(counts) + len(f))
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    euler = int(used.sum() - len(counts) + len(f))
     closed = boundary == 0 and nm_edges == 0
     genus = (2 * n_shells - euler) // 2 if closed else None
     pml: dict[str, Any] = {}

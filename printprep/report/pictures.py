@@ -20,7 +20,7 @@ from printprep.mesh import Mesh, face_normals
 __all__ = ["render_views", "picture_mesh", "VIEWS", "FIGURE_PX", "THUMB_PX"]
 
 MAX_PICTURE_FACES = 40_000
-SIMPLIFY_SHARE = 5e-4  # a closed mesh's analysis copy moves by less than this share of the diagonal
+SIMPLIFY_SHARE, SIMPLIFY_PASSES = 2.5e-4, 2  # the analysis copy of a closed mesh moves < 5e-4 of the diagonal
 DPI = 100
 FIGURE_PX = (1400, 380)
 THUMB_PX = (240, 200)
@@ -57,14 +57,19 @@ def _decimate(v: np.ndarray, f: np.ndarray, target: int, keep_topology: bool) ->
     return m.vertex_matrix(), m.face_matrix()
 
 
-def _simplified(mesh: Mesh) -> Mesh:
-    """A closed mesh simplified by manifold3d within SIMPLIFY_SHARE of its diagonal (0.4 s for
-    495k -> 70k faces, against 10 s for PyMeshLab's quadric collapse to 50k), or the mesh itself
-    when manifold3d does not take it as a closed manifold."""
+def _simplified(mesh: Mesh, max_faces: int) -> Mesh:
+    """A closed mesh simplified by manifold3d, SIMPLIFY_PASSES passes within SIMPLIFY_SHARE of its
+    diagonal each (0.4 s for 495k -> 32k faces, against 10 s for PyMeshLab's quadric collapse to 50k),
+    or the mesh itself when manifold3d does not take it as a closed manifold. One pass does not
+    converge (495k -> 59k faces, a second pass -> 32k), hence the passes."""
     man = mesh.to_manifold()
     if man.status().name != "NoError" or man.volume() <= 0:
         return mesh
-    return Mesh.from_manifold(man.simplify(SIMPLIFY_SHARE * mesh.diagonal), mesh.name)
+    for _ in range(SIMPLIFY_PASSES):
+        man = man.simplify(SIMPLIFY_SHARE * mesh.diagonal)
+        if man.num_tri() <= max_faces:
+            break
+    return Mesh.from_manifold(man, mesh.name)
 
 
 def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topology: bool = False) -> Mesh:
@@ -73,7 +78,7 @@ def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topolog
     if len(mesh.faces) <= max_faces:
         return mesh
     if keep_topology:
-        mesh = _simplified(mesh)
+        mesh = _simplified(mesh, max_faces)
         if len(mesh.faces) <= max_faces:
             return mesh
     try:
