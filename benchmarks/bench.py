@@ -46,49 +46,31 @@ def _rss_mb() -> float:
 
 
 def one_run(path: str, pictures: bool) -> dict:
-    """printprep's whole job on one input, stage by stage (runs in a child process)."""
-    from printprep import mca
-    from printprep.export import prepare, write_outputs
-    from printprep.io import read_cloud
-    from printprep.pipeline import Job, JobResult, sidecar
+    """printprep's whole job on one input, as `printprep run` does it (runs in a child process):
+    load, MCA, validation (PyMeshLab's checks in their child while the report's analyses run
+    here), repair where needed, binary STL + JSON sidecar, the report."""
+    from printprep.pipeline import Job, run_job
     from printprep.profiles import load_profile
-    from printprep.repair import repair
-    from printprep.report import write_report
-    from printprep.validate import validate
 
-    t = {}
-    s = time.perf_counter()
-    cloud = read_cloud(path)
-    t["load"] = time.perf_counter() - s
-    an = mca.analyse(cloud.points)
-    t["delaunay"], t["radii"] = an.timings["delaunay"], an.timings["radii"]
-    res = mca.extract(an)
-    t["alpha"], t["manifold"], t["boundary"] = res.timings["alpha"], res.timings["manifold"], res.timings["boundary"]
-    s = time.perf_counter()
-    val = validate(res.mesh)
-    t["validation"] = time.perf_counter() - s
-    mesh = res.mesh
-    s = time.perf_counter()
-    rep = None
-    if not val.printable:
-        mesh, rep = repair(mesh)
-        val = rep.after
-    t["repair"] = time.perf_counter() - s
     out = RESULTS / "run"
     out.mkdir(parents=True, exist_ok=True)
-    prof = load_profile("generic-fff")
+    job = Job(input=Path(path), profile=load_profile("generic-fff"), out_dir=out, scale_to_fit=True, pictures=pictures,
+              formats=("stl-binary",))
     s = time.perf_counter()
-    placed, pl = prepare(mesh, prof, scale_to_fit=True)
-    job = Job(input=Path(path), profile=prof, out_dir=out, pictures=pictures)
-    result = JobResult(job, placed, cloud, res, rep, val, pl)
-    write_outputs(placed, prof, out, stem=Path(path).stem, sidecar=sidecar(result), formats=("stl-binary",))
-    t["export"] = time.perf_counter() - s
-    s = time.perf_counter()
-    write_report(result, out / f"{Path(path).stem}.report.html", pictures=pictures)
-    t["report"] = time.perf_counter() - s
-    t["total"] = sum(t.values())
-    return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": len(cloud.points), "tetrahedra": res.n_simplices,
-            "faces": len(mesh.faces), "printable": bool(val.printable), "alpha_multiple": res.stats.get("multiple_of_spacing")}
+    result = run_job(job)
+    wall = time.perf_counter() - s
+    tm = result.timings
+    t = {"load": tm["load"]}
+    for stage in ("delaunay", "radii", "alpha", "manifold", "boundary"):
+        t[stage] = tm[f"mca_{stage}"]
+    t["validation"] = tm["validate"]  # what it adds to the wall time: the part not hidden by the analyses
+    t["repair"] = tm.get("repair", 0.0)
+    t["export"] = tm["export"]
+    t["report"] = tm.get("report_analyses", 0.0) + tm.get("report", 0.0)
+    t["total"] = wall
+    mca = result.mca
+    return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": mca.n_points, "tetrahedra": mca.n_simplices,
+            "faces": len(result.mesh.faces), "printable": bool(result.printable), "alpha_multiple": mca.stats.get("multiple_of_spacing")}
 
 
 def one_qhull(path: str) -> dict:

@@ -22,7 +22,7 @@ from printprep.mesh import Mesh
 from printprep.profiles import PrinterProfile
 from printprep.repair import RepairReport, repair
 from printprep.units import to_mm_factor
-from printprep.validate import Validation, validate
+from printprep.validate import Validation, start_validation
 
 __all__ = ["Job", "JobResult", "load_part", "run_job"]
 
@@ -48,6 +48,7 @@ class Job:
     reference_cloud: Path | None = None
     report_path: Path | None = None
     command: str = ""
+    formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
 
 
 @dataclass
@@ -129,22 +130,31 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     t = time.perf_counter()
     say("validating")
-    val = validate(mesh)
+    finish = start_validation(mesh)
+    # While PyMeshLab validates in its child (the other core), place the part and measure it
+    # for the report, as if it will pass; thrown away if it needs repair (a different mesh).
+    early = _place_and_measure(job, mesh, cloud, timings) if job.report else None
+    val = finish()
     rep = None
-    timings["validate"] = time.perf_counter() - t
+    timings["validate"] = time.perf_counter() - t - timings.get("report_analyses", 0.0)
     if not val.printable:
+        early = None
         t = time.perf_counter()
         mesh, rep = repair(mesh, progress=say)
         val = rep.after
         timings["repair"] = time.perf_counter() - t
     t = time.perf_counter()
-    placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+    if early is not None:
+        placed, placement, analyses = early
+    else:
+        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+        analyses = None
     _move_metrics(val, placed, np.asarray(placement.transform))
     result = JobResult(job, placed, cloud, mca, rep, val, placement, timings=timings, input_info=info, warnings=warnings)
     written: list[Path] = []
     if result.printable and job.export:
         say("writing print files")
-        written = write_outputs(placed, job.profile, job.out_dir, stem=job.input.stem, sidecar=sidecar(result))
+        written = write_outputs(placed, job.profile, job.out_dir, stem=job.input.stem, sidecar=sidecar(result), formats=job.formats)
     timings["export"] = time.perf_counter() - t
     result.written = written
     if job.report:
@@ -153,9 +163,26 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         t = time.perf_counter()
         say("writing the QA report")
         html = job.report_path or job.out_dir / f"{job.input.stem}.report.html"
-        result.written += write_report(result, html, pictures=job.pictures)
+        result.written += write_report(result, html, pictures=job.pictures, analyses=analyses)
         timings["report"] = time.perf_counter() - t
     return result
+
+
+def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float]) -> tuple[Mesh, Any, Any] | None:
+    """(placed mesh, placement, report analyses), or None when placing fails (the normal path,
+    after validation and repair, then says why)."""
+    from printprep.report import analyse_part, reference_points
+
+    t = time.perf_counter()
+    try:
+        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+        reference = reference_points(job, cloud, placement.transform)
+        analyses = analyse_part(placed, job.profile, reference, walls=True)
+    except Exception:  # noqa: BLE001 - speculative work: any failure is met again on the normal path
+        return None
+    finally:
+        timings["report_analyses"] = time.perf_counter() - t
+    return placed, placement, analyses
 
 
 def _move_metrics(val: Validation, placed: Mesh, transform: np.ndarray) -> None:

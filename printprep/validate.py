@@ -9,6 +9,7 @@ outward, there are no degenerate, duplicate or self-intersecting faces.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -132,6 +133,13 @@ def _manifold_check(mesh: Mesh) -> tuple[str, float]:
 
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     """Every printability check, with counts; see the module docstring."""
+    return start_validation(mesh, self_intersections=self_intersections)()
+
+
+def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> Callable[[], Validation]:
+    """Run the in-process checks now, with PyMeshLab's in its child on the other core, and return
+    a function that waits for the child and gives the ``Validation`` (the caller may do other
+    work in between)."""
     v, f = mesh.vertices, mesh.faces
     try:  # PyMeshLab works in a child on the other core while the checks below run here
         pending: backend.Pending | None = backend.start_checks(mesh, self_intersections=self_intersections)
@@ -162,42 +170,45 @@ def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     euler = int(used.sum() - len(counts) + len(f))
     closed = boundary == 0 and nm_edges == 0
     genus = (2 * n_shells - euler) // 2 if closed else None
-    pml: dict[str, Any] = {}
-    nm_vertices = si = -1
-    if pending is not None:
-        pml, si_faces = pending.result()
-        nm_vertices = int(pml["non_two_manifold_vertices"])
-        si = -1 if si_faces is None else int(si_faces.sum())
-    checks = [
-        Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
-              f"manifold3d status {status}, volume {man_volume:.6g} mm^3",
-              "repair the mesh: printprep repair" if status != "NoError" else ("the mesh is inside out: printprep repair re-orients it" if man_volume <= 0 else "")),
-        Check("boundary_edges", boundary == 0, boundary, f"{boundary} edges with one face (holes)",
-              "close the holes: printprep repair (--max-hole-edges)"),
-        Check("non_manifold_edges", nm_edges == 0, nm_edges, f"{nm_edges} edges shared by more than two faces",
-              "printprep repair splits or removes them"),
-        Check("non_manifold_vertices", nm_vertices == 0, max(nm_vertices, 0),
-              f"{nm_vertices} pinched vertices" if nm_vertices >= 0 else "could not be counted (PyMeshLab failed)",
-              "printprep repair splits them"),
-        Check("winding", inconsistent == 0, inconsistent, f"{inconsistent} edges where two faces wind the same way",
-              "printprep repair re-orients the faces coherently"),
-        Check("normals_outward", inverted == 0, inverted, f"{inverted} closed shells with negative volume (inside out)",
-              "printprep repair flips them"),
-        Check("degenerate_faces", degenerate == 0, degenerate, f"{degenerate} faces with (near) zero area",
-              "printprep repair removes them"),
-        Check("duplicate_faces", duplicates == 0, duplicates, f"{duplicates} faces repeated with the same vertices",
-              "printprep repair removes them"),
-        Check("self_intersections", si == 0 or not self_intersections, max(si, 0),
-              f"{si} faces intersect other faces" if si >= 0 else
-              ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
-              "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
-    ]
-    metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)
-    shells = [
-        {"index": int(i), "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
-        for i in np.argsort(-np.abs(shell_vol))[:50]
-    ]
-    return Validation(checks, metrics, shells)
+    def finish() -> Validation:
+        pml: dict[str, Any] = {}
+        nm_vertices = si = -1
+        if pending is not None:
+            pml, si_faces = pending.result()
+            nm_vertices = int(pml["non_two_manifold_vertices"])
+            si = -1 if si_faces is None else int(si_faces.sum())
+        checks = [
+            Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
+                  f"manifold3d status {status}, volume {man_volume:.6g} mm^3",
+                  "repair the mesh: printprep repair" if status != "NoError" else ("the mesh is inside out: printprep repair re-orients it" if man_volume <= 0 else "")),
+            Check("boundary_edges", boundary == 0, boundary, f"{boundary} edges with one face (holes)",
+                  "close the holes: printprep repair (--max-hole-edges)"),
+            Check("non_manifold_edges", nm_edges == 0, nm_edges, f"{nm_edges} edges shared by more than two faces",
+                  "printprep repair splits or removes them"),
+            Check("non_manifold_vertices", nm_vertices == 0, max(nm_vertices, 0),
+                  f"{nm_vertices} pinched vertices" if nm_vertices >= 0 else "could not be counted (PyMeshLab failed)",
+                  "printprep repair splits them"),
+            Check("winding", inconsistent == 0, inconsistent, f"{inconsistent} edges where two faces wind the same way",
+                  "printprep repair re-orients the faces coherently"),
+            Check("normals_outward", inverted == 0, inverted, f"{inverted} closed shells with negative volume (inside out)",
+                  "printprep repair flips them"),
+            Check("degenerate_faces", degenerate == 0, degenerate, f"{degenerate} faces with (near) zero area",
+                  "printprep repair removes them"),
+            Check("duplicate_faces", duplicates == 0, duplicates, f"{duplicates} faces repeated with the same vertices",
+                  "printprep repair removes them"),
+            Check("self_intersections", si == 0 or not self_intersections, max(si, 0),
+                  f"{si} faces intersect other faces" if si >= 0 else
+                  ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
+                  "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
+        ]
+        metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)
+        shells = [
+            {"index": int(i), "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
+            for i in np.argsort(-np.abs(shell_vol))[:50]
+        ]
+        return Validation(checks, metrics, shells)
+
+    return finish
 
 
 def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, pml: dict[str, Any]) -> dict[str, Any]:

@@ -179,3 +179,26 @@ def test_batch_one_bad_file_does_not_stop_the_others(runner, tmp_path) -> None:
     assert ",printable," in rows["trimesh_20mm-xyz-cube.stl"]
     assert ",failed," in rows["assimp_invalid.off"]
     assert "summary.html" in result.output and (out / "trimesh_20mm-xyz-cube" / "trimesh_20mm-xyz-cube.stl").exists()
+
+
+@pytest.mark.parametrize("name, repaired", [("c3d_spot.obj", False), ("admesh_block_fill-holes-bad.stl", True)])
+def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, name: str, repaired: bool) -> None:
+    """The analyses made while PyMeshLab validates are used only when no repair changed the mesh."""
+    import printprep.report as report
+    from printprep.pipeline import Job, run_job
+    from printprep.profiles import load_profile
+
+    seen = []
+    real = report.analyse_part
+
+    def recording(mesh, *args, **kwargs):
+        seen.append(mesh)
+        return real(mesh, *args, **kwargs)
+
+    monkeypatch.setattr(report, "analyse_part", recording)
+    result = run_job(Job(input=MESHES / name, profile=load_profile("generic-fff"), out_dir=tmp_path, pictures=False))
+    assert (result.repair is not None) == repaired
+    assert seen[-1] is result.mesh  # the report measured the placed mesh that was written
+    assert len(seen) == (2 if repaired else 1)  # the early analyses were thrown away after a repair
+    doc = json.loads((tmp_path / f"{(MESHES / name).stem}.report.json").read_text())
+    assert doc["geometry"]["volume_mm3"] == pytest.approx(result.mesh.volume, rel=1e-6)

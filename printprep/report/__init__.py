@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -15,13 +16,14 @@ from printprep import library_versions
 from printprep.analysis import deviation, overhang, thickness
 from printprep.io.atomic import atomic_output
 from printprep.jsonio import dumps
+from printprep.mesh import Mesh
 from printprep.report.html import render_html
 from printprep.report.pictures import picture_mesh, render_views
 
 if TYPE_CHECKING:  # pragma: no cover
     from printprep.pipeline import JobResult
 
-__all__ = ["build_report", "write_report", "REPORT_SCHEMA", "EXPLAIN"]
+__all__ = ["Analyses", "analyse_part", "build_report", "write_report", "reference_points", "REPORT_SCHEMA", "EXPLAIN"]
 
 REPORT_SCHEMA = "printprep.report/1"
 THICKNESS_FACES = 50_000
@@ -47,22 +49,42 @@ def _face_values_from_points(pic_centroids: np.ndarray, points: np.ndarray, valu
     return values[ok][idx]
 
 
-def build_report(result: JobResult, *, pictures: bool = True) -> tuple[dict[str, Any], dict[str, bytes]]:
-    """(report dict, pictures name -> PNG bytes)."""
+@dataclass
+class Analyses:
+    """The report's measurements of one placed mesh: overhangs, the analysis copy, walls, fidelity."""
+
+    mesh: Mesh
+    over: dict[str, Any]
+    small: Mesh
+    thick: dict[str, Any] | None
+    dev: dict[str, Any] | None
+
+
+def analyse_part(mesh: Mesh, profile: Any, reference: np.ndarray | None, *, walls: bool = True) -> Analyses:
+    """Measure a placed part for the report (``reference``: the scan's points in the same frame)."""
+    over = overhang(mesh, angle_deg=profile.overhang_angle_deg, bed_tolerance_mm=profile.default_layer_height_mm)
+    # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
+    # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
+    # less than a nozzle width at that size
+    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True)  # shared with the pictures
+    thick = thickness(small, min_wall_mm=profile.min_wall_mm) if walls else None
+    dev = deviation(mesh, reference, tolerance_mm=max(profile.nozzle_mm / 2, 0.05)) if reference is not None else None
+    return Analyses(mesh, over, small, thick, dev)
+
+
+def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses | None = None) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """(report dict, pictures name -> PNG bytes). ``analyses`` made beforehand (while PyMeshLab
+    validated) are used when they were made on this result's mesh."""
     t0 = time.perf_counter()
     job, prof, mesh = result.job, result.job.profile, result.mesh
     val = result.validation
     m = val.metrics
     vol = m["volume_mm3"]
     filament_area = np.pi * (prof.filament_diameter_mm / 2) ** 2
-    over = overhang(mesh, angle_deg=prof.overhang_angle_deg, bed_tolerance_mm=prof.default_layer_height_mm)
-    # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
-    # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
-    # less than a nozzle width at that size
-    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True)  # shared with the pictures
-    thick = thickness(small, min_wall_mm=prof.min_wall_mm) if val.printable else None
-    cloud_pts = _reference_points(result)
-    dev = deviation(mesh, cloud_pts, tolerance_mm=max(prof.nozzle_mm / 2, 0.05)) if cloud_pts is not None else None
+    if analyses is None or analyses.mesh is not mesh:
+        analyses = analyse_part(mesh, prof, reference_points(job, result.cloud, result.placement.transform), walls=val.printable)
+    over, small, dev = analyses.over, analyses.small, analyses.dev
+    thick = analyses.thick if val.printable else None  # walls are measured on a closed solid only
     report: dict[str, Any] = {
         "schema": REPORT_SCHEMA,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -120,19 +142,19 @@ def build_report(result: JobResult, *, pictures: bool = True) -> tuple[dict[str,
     return report, pngs
 
 
-def _reference_points(result: JobResult) -> np.ndarray | None:
+def reference_points(job: Any, cloud: Any, transform: Any) -> np.ndarray | None:
+    """The scan's points in mm, moved like the part (``transform``: the placement's 4x4)."""
     from printprep.io import read_cloud
     from printprep.units import to_mm_factor
 
-    job = result.job
     factor = to_mm_factor(job.units) * job.scale
     if job.reference_cloud is not None:
         pts = read_cloud(job.reference_cloud).points * factor
-    elif result.cloud is not None:
-        pts = result.cloud.points * factor
+    elif cloud is not None:
+        pts = cloud.points * factor
     else:
         return None
-    total = np.asarray(result.placement.transform)
+    total = np.asarray(transform)
     return pts @ total[:3, :3].T + total[:3, 3]
 
 
@@ -185,10 +207,10 @@ def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str
     return out
 
 
-def write_report(result: JobResult, html_path: Path, *, pictures: bool = True) -> list[Path]:
+def write_report(result: JobResult, html_path: Path, *, pictures: bool = True, analyses: Analyses | None = None) -> list[Path]:
     """Write ``<name>.html`` (images embedded) and ``<name>.json`` beside it, atomically."""
     html_path = Path(html_path)
-    report, pngs = build_report(result, pictures=pictures)
+    report, pngs = build_report(result, pictures=pictures, analyses=analyses)
     json_path = html_path.with_suffix(".json")
     with atomic_output(json_path) as tmp:
         tmp.write_text(dumps(report))
