@@ -202,3 +202,27 @@ def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, 
     assert len(seen) == (2 if repaired else 1)  # the early analyses were thrown away after a repair
     doc = json.loads((tmp_path / f"{(MESHES / name).stem}.report.json").read_text())
     assert doc["geometry"]["volume_mm3"] == pytest.approx(result.mesh.volume, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", ["trimesh_20mm-xyz-cube.stl", "c3d_spot.obj"])
+def test_wall_rays_in_pieces_find_the_same_first_hit(name: str) -> None:
+    """Casting each ray in growing pieces gives the first hit of one long segment."""
+    from printprep.analysis.thickness import _first_hits, thickness
+
+    mesh, _ = read_mesh(MESHES / name)
+    solid = mesh.to_manifold()
+    tm = mesh.to_trimesh()
+    pts, face_idx = trimesh.sample.sample_surface(tm, 300, seed=2)
+    normals = tm.face_normals[face_idx]
+    origins = pts - normals * 1e-3 * tm.scale
+    reach = 2.0 * tm.scale
+    whole = np.full(len(pts), np.nan)
+    for i, (o, n) in enumerate(zip(origins, normals, strict=True)):
+        hits = solid.ray_cast(o.tolist(), (o - n * reach).tolist())
+        if hits:
+            whole[i] = hits[0].distance * reach
+    pieces = _first_hits(solid, origins, -normals, reach, first=0.002 * reach)
+    np.testing.assert_allclose(pieces, whole, rtol=1e-5, atol=1e-6 * reach)
+    if name.startswith("trimesh_20mm"):
+        walls = thickness(mesh, min_wall_mm=0.8)
+        assert walls["median_mm"] == pytest.approx(20.0, abs=0.1)

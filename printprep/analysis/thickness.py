@@ -18,6 +18,7 @@ from printprep.mesh import Mesh
 __all__ = ["thickness"]
 
 SAMPLES = 2000
+FIRST_SEGMENT = 0.01  # of the ray's reach: the first piece each ray is cast in
 CREASE_SHARE = 0.05  # of the minimum wall: rays start this far inside
 
 
@@ -33,14 +34,10 @@ def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: i
     # neighbouring faces of a sharp crease first and reads it as a micron-thin wall
     start = max(1e-6 * reach, CREASE_SHARE * min_wall_mm)
     origins = pts - normals * start
-    ends = origins - normals * reach
     solid = mesh.to_manifold()
     depth = np.full(len(pts), np.nan)
     if solid.status().name == "NoError":
-        for i, (o, e) in enumerate(zip(origins.tolist(), ends.tolist(), strict=True)):
-            hits = solid.ray_cast(o, e)
-            if hits:
-                depth[i] = hits[0].distance * reach + start
+        depth = _first_hits(solid, origins, -normals, reach, first=max(4.0 * min_wall_mm, FIRST_SEGMENT * reach)) + start
     valid = np.isfinite(depth)
     thin = valid & (depth < min_wall_mm)
     spots = _thin_spots(pts[thin], depth[thin], min_wall_mm)
@@ -54,6 +51,31 @@ def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: i
         "median_mm": float(np.nanmedian(depth)) if valid.any() else None,
         "thin_spots": spots,
     }
+
+
+def _first_hits(solid: Any, origins: np.ndarray, directions: np.ndarray, reach: float, *, first: float) -> np.ndarray:
+    """Distance to the first surface along each ray, within ``reach`` (NaN: none).
+
+    manifold3d returns every hit of a segment, and a segment through the whole part
+    costs 30x a short one (0.65 ms against 0.02 ms on a 32k-face Spot); so each ray is
+    cast in consecutive pieces, ``first`` long and then 4x longer each time, and stops at
+    its first piece with a hit: the same first hit as one long segment.
+    """
+    depth = np.full(len(origins), np.nan)
+    todo = np.arange(len(origins))
+    lo, hi = 0.0, min(first, reach)
+    while len(todo) and lo < reach:
+        a = origins[todo] + directions[todo] * lo
+        b = origins[todo] + directions[todo] * hi
+        found = np.zeros(len(todo), bool)
+        for k, (o, e) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
+            hits = solid.ray_cast(o, e)
+            if hits:
+                depth[todo[k]] = lo + hits[0].distance * (hi - lo)
+                found[k] = True
+        todo = todo[~found]
+        lo, hi = hi, min(4.0 * hi, reach)
+    return depth
 
 
 def _thin_spots(points: np.ndarray, depth: np.ndarray, min_wall: float, limit: int = 10) -> list[dict[str, Any]]:
