@@ -236,7 +236,7 @@ def extract(
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
-        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value)
+        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True)
         mask, uncovered = S.uncover(
             tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
         )

@@ -197,7 +197,7 @@ def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
         return np.nonzero(counts > 2)[0]
     f = len(faces)
     keys = _edge_keys(faces, np.roll(faces, -1, axis=1), n_vertices).ravel()
-    order = np.argsort(keys, kind="stable")
+    order = np.argsort(keys)  # which of an edge's half-edges comes first does not change the fans
     ks = keys[order]
     paired = ks[:-1] == ks[1:]
     first, second = order[:-1][paired], order[1:][paired]  # half-edge id = 3 * face + k
@@ -390,7 +390,7 @@ def _singular(
 
 
 def make_manifold(
-    tri: Triangulation, dual: Dual, solid: np.ndarray, *, alpha: float = np.inf, max_rounds: int = 1000
+    tri: Triangulation, dual: Dual, solid: np.ndarray, *, alpha: float = np.inf, max_rounds: int = 1000, carved: bool = False
 ) -> tuple[np.ndarray, int]:
     """Flip simplices until the boundary is a closed 2-manifold; returns (solid, simplices flipped).
 
@@ -398,13 +398,17 @@ def make_manifold(
     that share no simplex; an option that would undo an earlier flip is avoided, and
     when nothing else helps the smaller solid runs are carved. Only the surroundings
     of the last round's flips are examined again, so a round costs what it changes.
+    ``carved``: the solid came from ``carve``, which leaves no voids, so the first void
+    filling is skipped (the result is the same).
     """
     start = solid
     star = _VertexStar(tri)
     rounds = 0
     flipped = np.zeros(tri.n_simplices, bool)
     late_filled = np.zeros(tri.n_simplices, bool)
-    solid = fill_voids(dual, _shed_flat(tri, solid))
+    solid = _shed_flat(tri, solid)
+    if not carved:  # a carved solid has no voids: every empty simplex was reached from outside
+        solid = fill_voids(dual, solid)
     near: np.ndarray | None = None  # None: look at the whole surface
     later = np.zeros(0, np.int64)
     while rounds < max_rounds:
