@@ -232,3 +232,13 @@ def test_qhull_options_give_scipys_default_triangulation(cloud: str) -> None:
 
     assert "Q5" in QHULL_OPTIONS
     np.testing.assert_array_equal(canonical(tri.simplices), canonical(ref.simplices.astype(np.int64)))
+
+
+def test_singular_vertices_finds_a_pinch() -> None:
+    """Two closed tetrahedron surfaces touching at one vertex: that vertex has two fans."""
+    from printprep.mca.solid import singular_vertices
+
+    tet = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    assert len(singular_vertices(tet, 4)) == 0
+    two = np.vstack([tet, tet + 3])  # vertex 3 is shared by both
+    np.testing.assert_array_equal(singular_vertices(two, 7), [3])

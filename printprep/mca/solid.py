@@ -209,10 +209,10 @@ def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     rows = np.concatenate([3 * fa + ka, 3 * fa + (ka + 1) % 3])
     cols = np.concatenate([3 * fb + pos_a, 3 * fb + pos_b])
     graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(3 * f, 3 * f))
-    _, labels = connected_components(graph.tocsr(), directed=False)
-    vertex = faces.ravel()
-    fan_keys = np.unique(vertex * (int(labels.max()) + 1) + labels)
-    fans = np.bincount(fan_keys // (int(labels.max()) + 1), minlength=n_vertices)
+    count, labels = connected_components(graph.tocsr(), directed=False)
+    fan_vertex = np.zeros(count, np.int64)  # a fan's corners all sit at one vertex
+    fan_vertex[labels] = faces.ravel()
+    fans = np.bincount(fan_vertex, minlength=n_vertices)
     return np.nonzero(fans > 1)[0]
 
 
