@@ -94,23 +94,14 @@ def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
 
 
 # -- the calls (each runs in the child) ---------------------------------------
-def _topology(v: np.ndarray, f: np.ndarray) -> dict[str, Any]:
+def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[dict[str, Any], np.ndarray | None]:
+    """PyMeshLab's topological measures and, optionally, its self-intersecting faces (one MeshSet)."""
     ms = Mesh(v, f).to_meshset()
     topo = dict(ms.get_topological_measures())
-    ms.compute_selection_by_non_manifold_per_vertex()
-    topo["selected_non_manifold_vertices"] = int(ms.current_mesh().selected_vertex_number())
-    return topo
-
-
-def _self_intersections(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    ms = Mesh(v, f).to_meshset()
+    if not self_intersections:
+        return topo, None
     ms.compute_selection_by_self_intersections_per_face()
-    return np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
-
-
-def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[dict[str, Any], np.ndarray | None]:
-    topo = _topology(v, f)
-    return topo, (_self_intersections(v, f) if self_intersections else None)
+    return topo, np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
 
 
 def start_checks(mesh: Mesh, *, self_intersections: bool = True) -> Pending:

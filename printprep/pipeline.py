@@ -130,11 +130,11 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     t = time.perf_counter()
     say("validating")
-    finish = start_validation(mesh)
+    pending = start_validation(mesh)
     # While PyMeshLab validates in its child (the other core), place the part and measure it
     # for the report, as if it will pass; thrown away if it needs repair (a different mesh).
-    early = _place_and_measure(job, mesh, cloud, timings) if job.report else None
-    val = finish()
+    early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report else None
+    val = pending.result()
     rep = None
     timings["validate"] = time.perf_counter() - t - timings.get("report_analyses", 0.0)
     if not val.printable:
@@ -168,16 +168,18 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     return result
 
 
-def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float]) -> tuple[Mesh, Any, Any] | None:
+def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float], solid: Any) -> tuple[Mesh, Any, Any] | None:
     """(placed mesh, placement, report analyses), or None when placing fails (the normal path,
-    after validation and repair, then says why)."""
+    after validation and repair, then says why). ``solid``: the mesh's manifold3d.Manifold from
+    validation, or None; moved with the part, it saves building it again."""
     from printprep.report import analyse_part, reference_points
 
     t = time.perf_counter()
     try:
         placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
         reference = reference_points(job, cloud, placement.transform)
-        analyses = analyse_part(placed, job.profile, reference, walls=True)
+        moved = None if solid is None else solid.transform(np.asarray(placement.transform, float)[:3, :4])
+        analyses = analyse_part(placed, job.profile, reference, walls=True, solid=moved)
     except Exception:  # noqa: BLE001 - speculative work: any failure is met again on the normal path
         return None
     finally:

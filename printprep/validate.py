@@ -21,7 +21,7 @@ from printprep import backend
 from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas
 
-__all__ = ["Check", "Validation", "validate", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+__all__ = ["Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
 SCHEMA_VERSION = "printprep.validation/1"
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
@@ -123,23 +123,36 @@ def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
     return np.bincount(labels, weights=vol, minlength=count)
 
 
-def _manifold_check(mesh: Mesh) -> tuple[str, float]:
+def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
+    """(manifold3d status, volume, the Manifold when it is a valid solid with positive volume)."""
     if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max() > backend.COORDINATE_LIMIT:
-        return "coordinates out of range", 0.0
+        return "coordinates out of range", 0.0, None
     man = mesh.to_manifold()
     status = man.status()
-    return str(status).split(".")[-1], float(man.volume()) if status.name == "NoError" else 0.0
+    volume = float(man.volume()) if status.name == "NoError" else 0.0
+    return str(status).split(".")[-1], volume, man if volume > 0 else None
 
 
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:
     """Every printability check, with counts; see the module docstring."""
-    return start_validation(mesh, self_intersections=self_intersections)()
+    return start_validation(mesh, self_intersections=self_intersections).result()
 
 
-def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> Callable[[], Validation]:
-    """Run the in-process checks now, with PyMeshLab's in its child on the other core, and return
-    a function that waits for the child and gives the ``Validation`` (the caller may do other
-    work in between)."""
+@dataclass
+class PendingValidation:
+    """A validation whose PyMeshLab checks are still running in their child."""
+
+    solid: Any  # the mesh as a manifold3d.Manifold when it is a valid solid, else None
+    _finish: Callable[[], Validation]
+
+    def result(self) -> Validation:
+        """Wait for the child and give the ``Validation``."""
+        return self._finish()
+
+
+def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingValidation:
+    """Run the in-process checks now, with PyMeshLab's in its child on the other core; the
+    caller may do other work before ``.result()``."""
     v, f = mesh.vertices, mesh.faces
     try:  # PyMeshLab works in a child on the other core while the checks below run here
         pending: backend.Pending | None = backend.start_checks(mesh, self_intersections=self_intersections)
@@ -164,7 +177,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> Callable
     bad_edge = counts[edge_face] != 2
     open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
     inverted = int(((shell_vol < 0) & ~open_shell).sum())
-    status, man_volume = _manifold_check(mesh)
+    status, man_volume, solid = _manifold_check(mesh)
     used = np.zeros(len(v), bool)
     used[f.ravel()] = True
     euler = int(used.sum() - len(counts) + len(f))
@@ -208,7 +221,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> Callable
         ]
         return Validation(checks, metrics, shells)
 
-    return finish
+    return PendingValidation(solid, finish)
 
 
 def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, pml: dict[str, Any]) -> dict[str, Any]:

@@ -60,13 +60,14 @@ class Analyses:
     dev: dict[str, Any] | None
 
 
-def analyse_part(mesh: Mesh, profile: Any, reference: np.ndarray | None, *, walls: bool = True) -> Analyses:
-    """Measure a placed part for the report (``reference``: the scan's points in the same frame)."""
+def analyse_part(mesh: Mesh, profile: Any, reference: np.ndarray | None, *, walls: bool = True, solid: Any = None) -> Analyses:
+    """Measure a placed part for the report (``reference``: the scan's points in the same frame;
+    ``solid``: the part as a manifold3d.Manifold when already built)."""
     over = overhang(mesh, angle_deg=profile.overhang_angle_deg, bed_tolerance_mm=profile.default_layer_height_mm)
     # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
     # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
     # less than a nozzle width at that size
-    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True)  # shared with the pictures
+    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True, solid=solid)  # shared with the pictures
     thick = thickness(small, min_wall_mm=profile.min_wall_mm) if walls else None
     dev = deviation(mesh, reference, tolerance_mm=max(profile.nozzle_mm / 2, 0.05)) if reference is not None else None
     return Analyses(mesh, over, small, thick, dev)

@@ -57,12 +57,12 @@ def _decimate(v: np.ndarray, f: np.ndarray, target: int, keep_topology: bool) ->
     return m.vertex_matrix(), m.face_matrix()
 
 
-def _simplified(mesh: Mesh, max_faces: int) -> Mesh:
+def _simplified(mesh: Mesh, max_faces: int, solid: Any = None) -> Mesh:
     """A closed mesh simplified by manifold3d, SIMPLIFY_PASSES passes within SIMPLIFY_SHARE of its
     diagonal each (0.4 s for 495k -> 32k faces, against 10 s for PyMeshLab's quadric collapse to 50k),
     or the mesh itself when manifold3d does not take it as a closed manifold. One pass does not
     converge (495k -> 59k faces, a second pass -> 32k), hence the passes."""
-    man = mesh.to_manifold()
+    man = mesh.to_manifold() if solid is None else solid
     if man.status().name != "NoError" or man.volume() <= 0:
         return mesh
     for _ in range(SIMPLIFY_PASSES):
@@ -72,13 +72,14 @@ def _simplified(mesh: Mesh, max_faces: int) -> Mesh:
     return Mesh.from_manifold(man, mesh.name)
 
 
-def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topology: bool = False) -> Mesh:
+def picture_mesh(mesh: Mesh, max_faces: int = MAX_PICTURE_FACES, *, keep_topology: bool = False, solid: Any = None) -> Mesh:
     """The mesh itself, or a decimated copy (for drawing, or analyses at print resolution)
-    when it has more than ``max_faces`` faces."""
+    when it has more than ``max_faces`` faces (``solid``: the mesh as a manifold3d.Manifold,
+    when already built)."""
     if len(mesh.faces) <= max_faces:
         return mesh
     if keep_topology:
-        mesh = _simplified(mesh, max_faces)
+        mesh = _simplified(mesh, max_faces, solid)
         if len(mesh.faces) <= max_faces:
             return mesh
     try:
