@@ -226,3 +226,20 @@ def test_wall_rays_in_pieces_find_the_same_first_hit(name: str) -> None:
     if name.startswith("trimesh_20mm"):
         walls = thickness(mesh, min_wall_mm=0.8)
         assert walls["median_mm"] == pytest.approx(20.0, abs=0.1)
+
+
+def test_deviation_in_a_child_equals_in_process(monkeypatch) -> None:
+    """Large meshes measure their deviation in a forked child: the same numbers."""
+    import printprep.report as report
+    from printprep.profiles import load_profile
+
+    mesh, _ = read_mesh(MESHES / "c3d_spot.obj")
+    points = trimesh.sample.sample_surface(mesh.to_trimesh(), 3000, seed=3)[0] + 0.001
+    profile = load_profile("generic-fff")
+    monkeypatch.setattr(report, "FORK_DEVIATION_FACES", 10**9)
+    here = report.analyse_part(mesh, profile, points, walls=False).dev
+    monkeypatch.setattr(report, "FORK_DEVIATION_FACES", 0)
+    forked = report.analyse_part(mesh, profile, points, walls=False).dev
+    assert here is not None and forked is not None
+    np.testing.assert_array_equal(here["distance_mm"], forked["distance_mm"])
+    assert here["max_mm"] == forked["max_mm"] > 0

@@ -12,8 +12,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from printprep import library_versions
+from printprep import backend, library_versions
 from printprep.analysis import deviation, overhang, thickness
+from printprep.errors import BackendError
 from printprep.io.atomic import atomic_output
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
@@ -27,6 +28,7 @@ __all__ = ["Analyses", "analyse_part", "build_report", "write_report", "referenc
 
 REPORT_SCHEMA = "printprep.report/1"
 THICKNESS_FACES = 50_000
+FORK_DEVIATION_FACES = 100_000  # above this, the deviation runs in a child beside the other analyses
 
 EXPLAIN = {
     "manifold3d": ("The mesh is not a valid closed solid for a slicer (or it is inside out).", "Run printprep repair, or mesh the scan again with --alpha auto."),
@@ -63,14 +65,30 @@ class Analyses:
 def analyse_part(mesh: Mesh, profile: Any, reference: np.ndarray | None, *, walls: bool = True, solid: Any = None) -> Analyses:
     """Measure a placed part for the report (``reference``: the scan's points in the same frame;
     ``solid``: the part as a manifold3d.Manifold when already built)."""
+    tolerance = max(profile.nozzle_mm / 2, 0.05)
+    # the deviation of a large mesh is computed in a forked child, on the other core
+    pending = None
+    if reference is not None and len(mesh.faces) > FORK_DEVIATION_FACES:
+        pending = backend.Pending("deviation", _deviation, mesh, reference, tolerance)
     over = overhang(mesh, angle_deg=profile.overhang_angle_deg, bed_tolerance_mm=profile.default_layer_height_mm)
     # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
     # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
     # less than a nozzle width at that size
     small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True, solid=solid)  # shared with the pictures
     thick = thickness(small, min_wall_mm=profile.min_wall_mm) if walls else None
-    dev = deviation(mesh, reference, tolerance_mm=max(profile.nozzle_mm / 2, 0.05)) if reference is not None else None
+    dev = None
+    if pending is not None:
+        try:
+            dev = pending.result()
+        except BackendError:  # the child died (memory?): measure here instead
+            dev = None
+    if dev is None and reference is not None:
+        dev = _deviation(mesh, reference, tolerance)
     return Analyses(mesh, over, small, thick, dev)
+
+
+def _deviation(mesh: Mesh, reference: np.ndarray, tolerance: float) -> dict[str, Any]:
+    return deviation(mesh, reference, tolerance_mm=tolerance)
 
 
 def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses | None = None) -> tuple[dict[str, Any], dict[str, bytes]]:
