@@ -132,8 +132,9 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     say("validating")
     pending = start_validation(mesh)
     # While PyMeshLab validates in its child (the other core), place the part and measure it
-    # for the report, as if it will pass; thrown away if it needs repair (a different mesh).
-    early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report else None
+    # for the report, as if it will pass (manifold3d already took it as a solid); thrown away
+    # if it needs repair after all (a different mesh).
+    early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report and pending.solid is not None else None
     val = pending.result()
     rep = None
     timings["validate"] = time.perf_counter() - t - timings.get("report_analyses", 0.0)
@@ -171,14 +172,14 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
 def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float], solid: Any) -> tuple[Mesh, Any, Any] | None:
     """(placed mesh, placement, report analyses), or None when placing fails (the normal path,
     after validation and repair, then says why). ``solid``: the mesh's manifold3d.Manifold from
-    validation, or None; moved with the part, it saves building it again."""
+    validation; moved with the part, it saves building it again."""
     from printprep.report import analyse_part, reference_points
 
     t = time.perf_counter()
     try:
         placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
         reference = reference_points(job, cloud, placement.transform)
-        moved = None if solid is None else solid.transform(np.asarray(placement.transform, float)[:3, :4])
+        moved = solid.transform(np.asarray(placement.transform, float)[:3, :4])
         analyses = analyse_part(placed, job.profile, reference, walls=True, solid=moved)
     except Exception:  # noqa: BLE001 - speculative work: any failure is met again on the normal path
         return None

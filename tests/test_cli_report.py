@@ -181,8 +181,15 @@ def test_batch_one_bad_file_does_not_stop_the_others(runner, tmp_path) -> None:
     assert "summary.html" in result.output and (out / "trimesh_20mm-xyz-cube" / "trimesh_20mm-xyz-cube.stl").exists()
 
 
-@pytest.mark.parametrize("name, repaired", [("c3d_spot.obj", False), ("admesh_block_fill-holes-bad.stl", True)])
-def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, name: str, repaired: bool) -> None:
+@pytest.mark.parametrize(
+    "name, repaired, analyses",
+    [
+        ("c3d_spot.obj", False, 1),  # clean: measured once, while PyMeshLab validated
+        ("trimesh_box.STL", True, 2),  # a solid to manifold3d, but overlapping shells: measured again after repair
+        ("admesh_block_fill-holes-bad.stl", True, 1),  # not a solid: measured only after repair
+    ],
+)
+def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, name: str, repaired: bool, analyses: int) -> None:
     """The analyses made while PyMeshLab validates are used only when no repair changed the mesh."""
     import printprep.report as report
     from printprep.pipeline import Job, run_job
@@ -199,12 +206,11 @@ def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, 
     result = run_job(Job(input=MESHES / name, profile=load_profile("generic-fff"), out_dir=tmp_path, pictures=False))
     assert (result.repair is not None) == repaired
     assert seen[-1] is result.mesh  # the report measured the placed mesh that was written
-    assert len(seen) == (2 if repaired else 1)  # the early analyses were thrown away after a repair
+    assert len(seen) == analyses
     doc = json.loads((tmp_path / f"{(MESHES / name).stem}.report.json").read_text())
     assert doc["geometry"]["volume_mm3"] == pytest.approx(result.mesh.volume, rel=1e-6)
 
 
-@pytest.mark.parametrize("name", ["trimesh_20mm-xyz-cube.stl", "c3d_spot.obj"])
 def test_wall_rays_in_pieces_find_the_same_first_hit(name: str) -> None:
     """Casting each ray in growing pieces gives the first hit of one long segment."""
     from printprep.analysis.thickness import _first_hits, thickness

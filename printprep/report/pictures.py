@@ -62,7 +62,11 @@ def _simplified(mesh: Mesh, max_faces: int, solid: Any = None) -> Mesh:
     diagonal each (0.4 s for 495k -> 32k faces, against 10 s for PyMeshLab's quadric collapse to 50k),
     or the mesh itself when manifold3d does not take it as a closed manifold. One pass does not
     converge (495k -> 59k faces, a second pass -> 32k), hence the passes."""
-    man = mesh.to_manifold() if solid is None else solid
+    if solid is None:
+        if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max(initial=0.0) > backend.COORDINATE_LIMIT:
+            return mesh  # coordinates manifold3d must not see (validation says so)
+        solid = mesh.to_manifold()
+    man = solid
     if man.status().name != "NoError" or man.volume() <= 0:
         return mesh
     for _ in range(SIMPLIFY_PASSES):
