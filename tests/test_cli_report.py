@@ -211,6 +211,7 @@ def test_report_analyses_are_of_the_mesh_that_is_written(tmp_path, monkeypatch, 
     assert doc["geometry"]["volume_mm3"] == pytest.approx(result.mesh.volume, rel=1e-6)
 
 
+@pytest.mark.parametrize("name", ["trimesh_20mm-xyz-cube.stl", "c3d_spot.obj"])
 def test_wall_rays_in_pieces_find_the_same_first_hit(name: str) -> None:
     """Casting each ray in growing pieces gives the first hit of one long segment."""
     from printprep.analysis.thickness import _first_hits, thickness
