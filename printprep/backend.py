@@ -87,6 +87,13 @@ class Pending:
             raise BackendError(f"{self.step} failed in PyMeshLab: {result[1]}")
         return result[1]
 
+    def cancel(self) -> None:
+        """Stop the child if it still runs: its result is no longer wanted."""
+        if self._proc.is_alive():
+            self._proc.kill()
+        self._proc.join()
+        self._conn.close()
+
 
 def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
     """Run ``func(*args)`` in a forked child; a crash or an exception is a BackendError."""

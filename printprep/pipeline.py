@@ -134,7 +134,11 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     # While PyMeshLab validates in its child (the other core), place the part and measure it
     # for the report, as if it will pass (manifold3d already took it as a solid); thrown away
     # if it needs repair after all (a different mesh).
-    early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report and pending.solid is not None else None
+    try:
+        early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report and pending.solid is not None else None
+    except BaseException:  # Ctrl-C or SIGTERM meanwhile: stop the child too
+        pending.cancel()
+        raise
     val = pending.result()
     rep = None
     timings["validate"] = time.perf_counter() - t - timings.get("report_analyses", 0.0)

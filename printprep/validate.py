@@ -144,10 +144,16 @@ class PendingValidation:
 
     solid: Any  # the mesh as a manifold3d.Manifold when it is a valid solid, else None
     _finish: Callable[[], Validation]
+    _child: backend.Pending | None
 
     def result(self) -> Validation:
         """Wait for the child and give the ``Validation``."""
         return self._finish()
+
+    def cancel(self) -> None:
+        """Stop the child: no result will be asked for."""
+        if self._child is not None:
+            self._child.cancel()
 
 
 def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingValidation:
@@ -158,31 +164,37 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         pending: backend.Pending | None = backend.start_checks(mesh, self_intersections=self_intersections)
     except InputError:  # coordinates PyMeshLab must not see: counted as unknown, a failed check
         pending = None
-    diag = mesh.diagonal
-    topo = edge_topology(f, len(v))
-    counts = topo["counts"]
-    boundary = int((counts == 1).sum())
-    nm_edges = int((counts > 2).sum())
-    inconsistent = int((topo["same_way"] & (counts == 2)).sum())
-    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-    with np.errstate(over="ignore", invalid="ignore"):
-        areas = face_areas(v, f)
-        degenerate = int((repeated | ~(areas > DEGENERATE_AREA * diag**2)).sum())
-    duplicates = len(f) - _distinct_faces(f, len(v))
-    n_shells, labels = shell_labels(mesh)
-    with np.errstate(over="ignore", invalid="ignore"):
-        shell_vol = shell_volumes(mesh, labels, n_shells)
-    # a shell is closed when none of its edges is a boundary or non-manifold edge
-    edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
-    bad_edge = counts[edge_face] != 2
-    open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
-    inverted = int(((shell_vol < 0) & ~open_shell).sum())
-    status, man_volume, solid = _manifold_check(mesh)
-    used = np.zeros(len(v), bool)
-    used[f.ravel()] = True
-    euler = int(used.sum() - len(counts) + len(f))
-    closed = boundary == 0 and nm_edges == 0
-    genus = (2 * n_shells - euler) // 2 if closed else None
+    try:
+        diag = mesh.diagonal
+        topo = edge_topology(f, len(v))
+        counts = topo["counts"]
+        boundary = int((counts == 1).sum())
+        nm_edges = int((counts > 2).sum())
+        inconsistent = int((topo["same_way"] & (counts == 2)).sum())
+        repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+        with np.errstate(over="ignore", invalid="ignore"):
+            areas = face_areas(v, f)
+            degenerate = int((repeated | ~(areas > DEGENERATE_AREA * diag**2)).sum())
+        duplicates = len(f) - _distinct_faces(f, len(v))
+        n_shells, labels = shell_labels(mesh)
+        with np.errstate(over="ignore", invalid="ignore"):
+            shell_vol = shell_volumes(mesh, labels, n_shells)
+        # a shell is closed when none of its edges is a boundary or non-manifold edge
+        edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
+        bad_edge = counts[edge_face] != 2
+        open_shell = np.bincount(labels, weights=bad_edge.any(axis=1), minlength=n_shells) > 0
+        inverted = int(((shell_vol < 0) & ~open_shell).sum())
+        status, man_volume, solid = _manifold_check(mesh)
+        used = np.zeros(len(v), bool)
+        used[f.ravel()] = True
+        euler = int(used.sum() - len(counts) + len(f))
+        closed = boundary == 0 and nm_edges == 0
+        genus = (2 * n_shells - euler) // 2 if closed else None
+    except BaseException:  # no result will be asked for: stop the child
+        if pending is not None:
+            pending.cancel()
+        raise
+
     def finish() -> Validation:
         pml: dict[str, Any] = {}
         nm_vertices = si = -1
@@ -221,7 +233,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         ]
         return Validation(checks, metrics, shells)
 
-    return PendingValidation(solid, finish)
+    return PendingValidation(solid, finish, pending)
 
 
 def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, pml: dict[str, Any]) -> dict[str, Any]:

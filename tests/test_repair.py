@@ -95,3 +95,14 @@ def test_cli_survives_a_crash_with_exit_5(runner, tmp_path, monkeypatch) -> None
     monkeypatch.setattr(backend, "_checks", _segfault)
     result = invoke(runner, "validate", src)
     assert result.exit_code == 5 and "validation crashed" in result.output
+
+
+def test_a_cancelled_child_is_stopped() -> None:
+    """A child whose result is no longer wanted does not linger (e.g. after Ctrl-C in the parent)."""
+    import time
+
+    pending = backend.Pending("a test step", time.sleep, 60)
+    start = time.perf_counter()
+    pending.cancel()
+    assert time.perf_counter() - start < 5
+    assert not pending._proc.is_alive() and pending._proc.exitcode == -signal.SIGKILL

@@ -70,12 +70,17 @@ def analyse_part(mesh: Mesh, profile: Any, reference: np.ndarray | None, *, wall
     pending = None
     if reference is not None and len(mesh.faces) > FORK_DEVIATION_FACES:
         pending = backend.Pending("deviation", _deviation, mesh, reference, tolerance)
-    over = overhang(mesh, angle_deg=profile.overhang_angle_deg, bed_tolerance_mm=profile.default_layer_height_mm)
-    # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
-    # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
-    # less than a nozzle width at that size
-    small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True, solid=solid)  # shared with the pictures
-    thick = thickness(small, min_wall_mm=profile.min_wall_mm) if walls else None
+    try:
+        over = overhang(mesh, angle_deg=profile.overhang_angle_deg, bed_tolerance_mm=profile.default_layer_height_mm)
+        # wall thickness on a copy with at most THICKNESS_FACES faces: 2,000 rays through
+        # manifold3d cost 20 s on 490k faces, 1 s on 50k; decimation moves the surface far
+        # less than a nozzle width at that size
+        small = picture_mesh(mesh, THICKNESS_FACES, keep_topology=True, solid=solid)  # shared with the pictures
+        thick = thickness(small, min_wall_mm=profile.min_wall_mm) if walls else None
+    except BaseException:  # no result will be asked for: stop the child
+        if pending is not None:
+            pending.cancel()
+        raise
     dev = None
     if pending is not None:
         try:
