@@ -22,15 +22,20 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["isolated", "checks", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT", "FILTERS"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
+
+
+def coordinates_in_range(mesh: Mesh) -> bool:
+    """Whether native geometry code (PyMeshLab, manifold3d) may be given this mesh's coordinates."""
+    return bool(np.isfinite(mesh.vertices).all() and np.abs(mesh.vertices).max(initial=0.0) <= COORDINATE_LIMIT)
 
 
 def _guard(mesh: Mesh, step: str) -> None:
     if len(mesh.faces) == 0:
         raise InputError(f"{step}: the mesh has no faces")
-    if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max() > COORDINATE_LIMIT:
+    if not coordinates_in_range(mesh):
         raise InputError(
             f"{step}: coordinates reach {np.abs(mesh.vertices).max():.3g}, beyond what geometry libraries handle "
             f"safely (|x| <= {COORDINATE_LIMIT:g}); check the file's units"

@@ -125,7 +125,7 @@ def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
 
 def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
     """(manifold3d status, volume, the Manifold when it is a valid solid with positive volume)."""
-    if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max() > backend.COORDINATE_LIMIT:
+    if not backend.coordinates_in_range(mesh):
         return "coordinates out of range", 0.0, None
     man = mesh.to_manifold()
     status = man.status()

@@ -152,15 +152,19 @@ def drop_small_regions(dual: Dual, solid: np.ndarray, size: np.ndarray, min_size
     return out, int(small.sum())
 
 
+def _open_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """(len(tets), dim+1) which facets of each simplex face a non-solid simplex or the hull."""
+    nb = tri.neighbors[tets]
+    return ~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
+
+
 def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
     """(f, dim) vertex indices of the facets between solid and non-solid, oriented outward.
 
     With ``tets``, only the facets of those simplices.
     """
     tets = np.arange(tri.n_simplices) if tets is None else tets
-    nb = tri.neighbors[tets]
-    across = np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
-    t_loc, j_idx = np.nonzero(solid[tets][:, None] & ~across)
+    t_loc, j_idx = np.nonzero(solid[tets][:, None] & _open_facets(tri, solid, tets))
     t_idx = tets[t_loc]
     facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
     apex = tri.coords[tri.simplices[t_idx, j_idx]]
@@ -357,8 +361,7 @@ def _shed_flat(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = 
     for _ in range(100):
         if len(cand) == 0:
             break
-        nb = tri.neighbors[cand]
-        touches = (~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)).any(axis=1)
+        touches = _open_facets(tri, solid, cand).any(axis=1)
         shed = cand[solid[cand] & touches]
         if len(shed) == 0:
             break
@@ -445,12 +448,6 @@ def make_manifold(
 
 
 # -- uncovering buried points ---------------------------------------------
-def _open_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """(len(tets), dim+1) which facets of each simplex face a non-solid simplex or the hull."""
-    nb = tri.neighbors[tets]
-    return ~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
-
-
 def uncover(
     tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000
 ) -> tuple[np.ndarray, int]:

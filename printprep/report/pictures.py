@@ -63,7 +63,7 @@ def _simplified(mesh: Mesh, max_faces: int, solid: Any = None) -> Mesh:
     or the mesh itself when manifold3d does not take it as a closed manifold. One pass does not
     converge (495k -> 59k faces, a second pass -> 32k), hence the passes."""
     if solid is None:
-        if not np.isfinite(mesh.vertices).all() or np.abs(mesh.vertices).max(initial=0.0) > backend.COORDINATE_LIMIT:
+        if not backend.coordinates_in_range(mesh):
             return mesh  # coordinates manifold3d must not see (validation says so)
         solid = mesh.to_manifold()
     man = solid
