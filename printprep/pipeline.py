@@ -88,8 +88,10 @@ def load_part(
     voxel: float | None = None,
     thickness: float | None = None,
     progress: Progress | None = None,
+    meanwhile: Callable[[], object] | None = None,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
-    """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings)."""
+    """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
+    ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud."""
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale {scale:g} must be a positive number")
     factor = to_mm_factor(units) * scale
@@ -104,7 +106,8 @@ def load_part(
         info.update(points_in_file=cloud.n_read, points=len(cloud.points), nan_rows_dropped=cloud.n_nonfinite,
                     duplicates_merged=cloud.n_duplicates, thinning=thin, bounds=cloud.bounds.tolist(),
                     organized=cloud.organized)
-        mca = mesh_cloud(points, alpha=alpha, thickness=thickness / factor if thickness else None, progress=progress, name=path.stem)
+        mca = mesh_cloud(points, alpha=alpha, thickness=thickness / factor if thickness else None, progress=progress,
+                         name=path.stem, meanwhile=meanwhile)
         timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
         mesh = mca.mesh
     assert mesh is not None
@@ -125,7 +128,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     say(f"reading {job.input.name}")
     mesh, cloud, mca, info, timings = load_part(
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
-        voxel=job.voxel, thickness=job.thickness, progress=say,
+        voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
     )
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     t = time.perf_counter()
@@ -171,6 +174,15 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         result.written += write_report(result, html, pictures=job.pictures, analyses=analyses)
         timings["report"] = time.perf_counter() - t
     return result
+
+
+def _later_imports() -> None:
+    """What validation and the report will import, imported while Qhull runs on the other core
+    (trimesh alone takes 0.45 s); PyMeshLab imported here is inherited by every forked child."""
+    import pymeshlab  # noqa: F401
+    import trimesh  # noqa: F401
+
+    import printprep.report  # noqa: F401
 
 
 def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float], solid: Any) -> tuple[Mesh, Any, Any] | None:

@@ -189,6 +189,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         used[f.ravel()] = True
         euler = int(used.sum() - len(counts) + len(f))
         closed = boundary == 0 and nm_edges == 0
+        holes = _boundary_loops(topo["edges"][counts == 1])
         genus = (2 * n_shells - euler) // 2 if closed else None
     except BaseException:  # no result will be asked for: stop the child
         if pending is not None:
@@ -226,7 +227,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
                   ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
                   "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
         ]
-        metrics = _metrics(mesh, n_shells, euler, genus, man_volume, pml)
+        metrics = _metrics(mesh, n_shells, euler, genus, man_volume, holes)
         shells = [
             {"index": int(i), "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
             for i in np.argsort(-np.abs(shell_vol))[:50]
@@ -236,7 +237,17 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
     return PendingValidation(solid, finish, pending)
 
 
-def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, pml: dict[str, Any]) -> dict[str, Any]:
+def _boundary_loops(edges: np.ndarray) -> int:
+    """Holes: connected sets of boundary edges (two loops through one pinched vertex count once)."""
+    if len(edges) == 0:
+        return 0
+    used, local = np.unique(edges, return_inverse=True)
+    local = local.reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(local)), (local[:, 0], local[:, 1])), shape=(len(used), len(used)))
+    return int(connected_components(graph, directed=False)[0])
+
+
+def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, holes: int) -> dict[str, Any]:
     with np.errstate(over="ignore", invalid="ignore"):
         b = mesh.bounds
         volume = mesh.volume
@@ -258,5 +269,5 @@ def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volum
         "shells": n_shells,
         "euler_characteristic": euler,
         "genus": genus,
-        "holes_pymeshlab": int(pml.get("number_holes", -1)) if pml else -1,
+        "holes": holes,
     }

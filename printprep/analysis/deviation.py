@@ -21,6 +21,7 @@ __all__ = ["deviation", "point_mesh_distance", "point_triangle_distance"]
 
 MAX_POINTS = 20000
 NEIGHBOURS = 8
+ON_VERTEX = 1e-9  # x the diagonal: a point this close to a vertex is on the surface (see point_mesh_distance)
 
 
 def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -62,24 +63,39 @@ def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
 
 
 def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEIGHBOURS) -> np.ndarray:
-    """(n,) distance from each point to the mesh surface (see the module docstring)."""
+    """(n,) distance from each point to the mesh surface (see the module docstring).
+
+    A point within ON_VERTEX x the diagonal of a vertex (a scan point the mesh passes
+    through, most of them for a mesh printprep made) takes that distance: the true one is
+    between 0 and it. Only the others are measured against triangles."""
     v, f = mesh.vertices, mesh.faces
+    points = np.asarray(points, dtype=float)
     k = min(neighbours, len(v))
-    _, near_v = cKDTree(v).query(points, k=k)
-    near_v = near_v.reshape(len(points), -1)
-    # faces around each vertex (CSR)
-    order = np.argsort(f.ravel(), kind="stable")
-    ptr = np.concatenate([[0], np.cumsum(np.bincount(f.ravel(), minlength=len(v)))])
+    # unbalanced trees build and query 2-3x faster on scan-like points
+    d_v, near_v = cKDTree(v, balanced_tree=False, compact_nodes=False).query(points, k=k)
+    d_v, near_v = d_v.reshape(len(points), -1), near_v.reshape(len(points), -1)
+    best = d_v[:, 0].copy()
+    rest = np.nonzero(best > ON_VERTEX * mesh.diagonal)[0]
+    if len(rest) == 0 or len(f) == 0:
+        return best
+    p, near_v = points[rest], near_v[rest]
+    part = np.full(len(p), np.inf)
     centroids = v[f].mean(axis=1)
     kc = min(neighbours, len(f))
-    _, near_f = cKDTree(centroids).query(points, k=kc)
-    near_f = near_f.reshape(len(points), -1)
-    best = np.full(len(points), np.inf)
+    _, near_f = cKDTree(centroids, balanced_tree=False, compact_nodes=False).query(p, k=kc)
+    near_f = near_f.reshape(len(p), -1)
     # faces of the nearest face centroids
     for j in range(near_f.shape[1]):
         tri = f[near_f[:, j]]
-        best = np.minimum(best, point_triangle_distance(points, v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]))
-    # faces around the nearest vertices (each vertex's fan, padded to its largest size)
+        part = np.minimum(part, point_triangle_distance(p, v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]))
+    # faces around the nearest vertices (each vertex's fan, padded to its largest size), over
+    # the faces that touch one of those vertices only
+    needed = np.zeros(len(v), bool)
+    needed[near_v.ravel()] = True
+    touching = np.nonzero(needed[f].any(axis=1))[0]
+    corners = f[touching].ravel()
+    order = np.argsort(corners, kind="stable")
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=len(v)))])
     for j in range(near_v.shape[1]):
         vid = near_v[:, j]
         start, count = ptr[vid], ptr[vid + 1] - ptr[vid]
@@ -88,9 +104,10 @@ def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEI
             if not has.any():
                 break
             idx = np.nonzero(has)[0]
-            tri = f[order[start[idx] + s] // 3]
-            d = point_triangle_distance(points[idx], v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]])
-            best[idx] = np.minimum(best[idx], d)
+            tri = f[touching[order[start[idx] + s] // 3]]
+            d = point_triangle_distance(p[idx], v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]])
+            part[idx] = np.minimum(part[idx], d)
+    best[rest] = np.minimum(best[rest], part)
     return best
 
 

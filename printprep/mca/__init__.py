@@ -26,7 +26,7 @@ from printprep.mca.alpha import (
     parse_alpha,
     spectrum,
 )
-from printprep.mca.delaunay import median_spacing, plane_frame, triangulate
+from printprep.mca.delaunay import plane_frame, triangulate
 from printprep.mca.planar import extrude, sheet_faces
 from printprep.mesh import Mesh
 
@@ -165,8 +165,16 @@ class Analysis:
     timings: dict[str, float]
 
 
-def analyse(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, progress: Progress | None = None) -> Analysis:
-    """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3)."""
+def analyse(
+    points: np.ndarray,
+    *,
+    planar_tolerance: float = PLANAR_TOLERANCE,
+    progress: Progress | None = None,
+    meanwhile: Callable[[], object] | None = None,
+) -> Analysis:
+    """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3).
+
+    ``meanwhile`` runs in a thread while Qhull triangulates (see ``triangulate``)."""
     say = progress or (lambda _: None)
     points = np.ascontiguousarray(points, dtype=np.float64)
     if not np.isfinite(points).all():
@@ -178,19 +186,27 @@ def analyse(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, p
     centre, axes, thin = plane_frame(points)
     planar = thin <= planar_tolerance
     say("Delaunay triangulation" + (" (planar cloud, 2D)" if planar else ""))
-    tri = triangulate(points, planar=planar, frame=(centre, axes))
+    tri = triangulate(points, planar=planar, frame=(centre, axes), meanwhile=meanwhile)
     timings["delaunay"] = time.perf_counter() - t
     t = time.perf_counter()
     spec = spectrum(tri)
-    spacing = median_spacing(tri.coords) * tri.scale
+    spacing = tri.spacing
     dual = S.dual_graph(tri)
     timings["radii"] = time.perf_counter() - t
     return Analysis(points, planar, axes, tri, dual, spec, spacing, timings)
 
 
-def mesh_cloud(points: np.ndarray, *, planar_tolerance: float = PLANAR_TOLERANCE, progress: Progress | None = None, **options: Any) -> MCAResult:
+def mesh_cloud(
+    points: np.ndarray,
+    *,
+    planar_tolerance: float = PLANAR_TOLERANCE,
+    progress: Progress | None = None,
+    meanwhile: Callable[[], object] | None = None,
+    **options: Any,
+) -> MCAResult:
     """Mesh a cloud (n, 3) with the MCA; ``options`` are those of ``extract``."""
-    return extract(analyse(points, planar_tolerance=planar_tolerance, progress=progress), progress=progress, **options)
+    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile)
+    return extract(an, progress=progress, **options)
 
 
 def extract(
