@@ -213,7 +213,7 @@ def _move_metrics(val: Validation, placed: Mesh, transform: np.ndarray) -> None:
     scale3 = abs(np.linalg.det(transform[:3, :3]))
     for key in ("volume_mm3", "manifold_volume_mm3"):
         m[key] = m[key] * scale3
-    m["area_mm2"] = placed.area
+    m["area_mm2"] *= scale3 ** (2 / 3)  # a rotation and a uniform scale
     for shell in val.shells:
         shell["volume_mm3"] *= scale3
 

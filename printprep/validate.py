@@ -117,10 +117,18 @@ def shell_labels(mesh: Mesh) -> tuple[int, np.ndarray]:
 
 def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
     """(count,) signed volume of each shell."""
+    return np.bincount(labels, weights=_face_tetrahedra(mesh)[0] / 6.0, minlength=count)
+
+
+def _face_tetrahedra(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each face with the mean of all corners (the origin, which limits round-off): six times
+    the tetrahedron's signed volume (m,), the sum of its corners less the origin (m, 3), and the
+    origin (3,)."""
     tri = mesh.vertices[mesh.faces]
-    tri = tri - mesh.vertices[mesh.faces].reshape(-1, 3).mean(axis=0)
-    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-    return np.bincount(labels, weights=vol, minlength=count)
+    origin = tri.reshape(-1, 3).mean(axis=0)
+    tri = tri - origin
+    vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
+    return vol6, tri.sum(axis=1), origin
 
 
 def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
@@ -178,7 +186,8 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         duplicates = len(f) - _distinct_faces(f, len(v))
         n_shells, labels = shell_labels(mesh)
         with np.errstate(over="ignore", invalid="ignore"):
-            shell_vol = shell_volumes(mesh, labels, n_shells)
+            moments = _face_tetrahedra(mesh)
+            shell_vol = np.bincount(labels, weights=moments[0] / 6.0, minlength=n_shells)
         # a shell is closed when none of its edges is a boundary or non-manifold edge
         edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
         bad_edge = counts[edge_face] != 2
@@ -227,7 +236,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
                   ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
                   "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
         ]
-        metrics = _metrics(mesh, n_shells, euler, genus, man_volume, holes)
+        metrics = _metrics(mesh, n_shells, euler, genus, man_volume, holes, float(areas.sum()), moments)
         shells = [
             {"index": int(i), "faces": int((labels == i).sum()), "volume_mm3": float(shell_vol[i]), "closed": bool(not open_shell[i])}
             for i in np.argsort(-np.abs(shell_vol))[:50]
@@ -247,21 +256,22 @@ def _boundary_loops(edges: np.ndarray) -> int:
     return int(connected_components(graph, directed=False)[0])
 
 
-def _metrics(mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, holes: int) -> dict[str, Any]:
+def _metrics(
+    mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, holes: int, area: float,
+    moments: tuple[np.ndarray, np.ndarray, np.ndarray],
+) -> dict[str, Any]:
+    vol6, corner_sum, origin = moments  # see _face_tetrahedra: the mesh's volume is vol6.sum() / 6
     with np.errstate(over="ignore", invalid="ignore"):
         b = mesh.bounds
-        volume = mesh.volume
-        tri = mesh.vertices[mesh.faces]
-        origin = tri.reshape(-1, 3).mean(axis=0)
-        t = tri - origin
-        vol6 = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))
-        centroid = (t.sum(axis=1) / 4.0 * vol6[:, None]).sum(axis=0) / vol6.sum() + origin if vol6.sum() else origin
+        total = vol6.sum()
+        volume = total / 6.0 if len(vol6) else 0.0
+        centroid = (corner_sum / 4.0 * vol6[:, None]).sum(axis=0) / total + origin if total else origin
     return {
         "vertices": int(len(mesh.vertices)),
         "faces": int(len(mesh.faces)),
         "volume_mm3": float(volume),
         "manifold_volume_mm3": man_volume,
-        "area_mm2": float(mesh.area),
+        "area_mm2": area,
         "bbox_min_mm": b[0].tolist(),
         "bbox_max_mm": b[1].tolist(),
         "size_mm": (b[1] - b[0]).tolist(),
