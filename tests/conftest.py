@@ -18,6 +18,13 @@ MESHES = DATA / "meshes"
 EXAMPLE = Path(__file__).parent.parent / "examples" / "kitten.xyz"
 
 
+@pytest.fixture(autouse=True)
+def qhull_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The suite meshes with Qhull, the Delaunay every install has; tests of TetGen set
+    PRINTPREP_DELAUNAY themselves (test_delaunay_engines.py)."""
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
+
+
 @pytest.fixture
 def runner() -> CliRunner:
     return CliRunner()

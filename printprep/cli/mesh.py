@@ -13,6 +13,7 @@ from printprep.cli._common import Status, Units, handle_errors, out, warn
 from printprep.errors import InputError, NotPrintable
 from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
 from printprep.mca import analyse, extract, prepare_points
+from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mesh import Mesh
 from printprep.units import to_mm_factor
 from printprep.validate import validate
@@ -70,7 +71,7 @@ def mesh(
     spec = res.spectrum
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
               f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
-    out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded)")
+    out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded; Delaunay by {ENGINE_NAMES[res.delaunay]})")
     out.print(f"alpha     {res.alpha:.6g} {units.value} ({res.rule}; spectrum {spec['min']:.4g} .. {spec['max']:.4g}, median {spec['median']:.4g}, a radius in the cloud's units)")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
     out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")

@@ -64,6 +64,7 @@ class MCAResult:
     n_simplices: int
     n_flat: int
     spacing: float
+    delaunay: str = "qhull"  # the program that triangulated: qhull or tetgen (see delaunay_engine)
     timings: dict[str, float] = field(default_factory=dict)
     stats: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -313,6 +314,7 @@ def extract(
         n_simplices=tri.n_simplices,
         n_flat=int(tri.flat.sum()),
         spacing=an.spacing,
+        delaunay=tri.engine,
         timings=timings,
         stats=stats,
         warnings=warnings,

@@ -6,6 +6,7 @@ Points are centred and scaled to unit size before Qhull sees them (coordinates o
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -17,7 +18,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from printprep.errors import BackendError, InputError
 
-__all__ = ["Triangulation", "triangulate", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS"]
+__all__ = ["Triangulation", "triangulate", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
 
 # FACET_OTHERS[d][j]: the local vertex indices of the facet opposite vertex j
 # (orientation is fixed later, geometrically, against the opposite vertex).
@@ -29,6 +30,12 @@ FACET_OTHERS = {
 # (a precision bookkeeping step). The triangulation is the same simplex for simplex (tested), 1.46x faster:
 # 14.5 s -> 9.95 s for 270k points of Spot, 1.71 s -> 1.28 s for 50k of the 20 mm cube.
 QHULL_OPTIONS = "Qbb Qc Qz Q12 Q5"
+# TetGen (through MeshPy, an optional extra) gives the same non-flat tetrahedra as Qhull 3x faster;
+# see ``delaunay_engine``. Q quiet, n neighbours, J keep every input point's number.
+TETGEN_SWITCHES = "QnJ"
+ENGINES = ("auto", "qhull", "tetgen")
+ENGINE_NAMES = {"qhull": "Qhull (scipy)", "tetgen": "TetGen (MeshPy)"}
+ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
 PERTURBATION = 1e-10  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
@@ -41,6 +48,7 @@ class Triangulation:
     Attributes
     ----------
     dim : 2 or 3
+    engine : "qhull" or "tetgen", the program that triangulated
     coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates Qhull saw
     centre : (3,) float64, and ``points()`` gives the perturbed points in cloud units
     scale : float, cloud units per normalised unit
@@ -53,6 +61,7 @@ class Triangulation:
     """
 
     dim: int
+    engine: str
     coords: np.ndarray
     centre: np.ndarray
     scale: float
@@ -122,18 +131,74 @@ def triangulate(
             meanwhile()
         return spacing
 
+    engine = delaunay_engine() if dim == 3 else "qhull"
     with ThreadPoolExecutor(1) as pool:
         spacing = pool.submit(beside)
         try:
-            tri = Delaunay(coords, qhull_options=QHULL_OPTIONS)
-        except QhullError as exc:
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else "QhullError"
-            raise BackendError(f"Qhull could not triangulate the cloud ({first})") from exc
+            simplices, neighbors = _tetgen(coords) if engine == "tetgen" else _qhull(coords)
+        except BackendError:
+            if engine != "tetgen" or os.environ.get(ENGINE_VARIABLE, "").strip().lower() == "tetgen":
+                raise
+            engine = "qhull"  # chosen automatically: Qhull may still manage (it tells otherwise)
+            simplices, neighbors = _qhull(coords)
         spacing_n = spacing.result()
-    simplices = tri.simplices.astype(np.int64)
-    neighbors = tri.neighbors.astype(np.int64)
     radius, size, flat = _circumradii(coords, simplices)
-    return Triangulation(dim, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat, spacing_n * scale)
+    return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat,
+                         spacing_n * scale)
+
+
+def delaunay_engine() -> str:
+    """The Delaunay program for 3D clouds: TetGen when MeshPy is installed (``pip install
+    'printprep[tetgen]'``), else Qhull; the environment variable PRINTPREP_DELAUNAY = qhull or
+    tetgen chooses. 2D clouds always go to Qhull.
+
+    Both give the same tetrahedra wherever they have volume (tested): they differ only in how
+    flat tetrahedra (four coplanar points, e.g. samples of one flat face) tile a plane, which
+    no solid keeps. TetGen uses exact predicates and took 3.3 s against Qhull's 10.3 s for 270k
+    points of Spot. MeshPy carries TetGen (AGPL-3.0) and Triangle (free for non-commercial use),
+    which is why it is an extra and not a requirement."""
+    choice = os.environ.get(ENGINE_VARIABLE, "auto").strip().lower() or "auto"
+    if choice not in ENGINES:
+        raise InputError(f"{ENGINE_VARIABLE}={choice!r}: choose one of {', '.join(ENGINES)}")
+    if choice == "qhull":
+        return "qhull"
+    try:
+        import meshpy.tet  # noqa: F401
+    except ImportError:
+        if choice == "tetgen":
+            raise InputError(f"{ENGINE_VARIABLE}=tetgen needs MeshPy: pip install 'printprep[tetgen]'") from None
+        return "qhull"
+    return "tetgen"
+
+
+def _qhull(coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        tri = Delaunay(coords, qhull_options=QHULL_OPTIONS)
+    except QhullError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "QhullError"
+        raise BackendError(f"Qhull could not triangulate the cloud ({first})") from exc
+    return tri.simplices.astype(np.int64), tri.neighbors.astype(np.int64)
+
+
+def _tetgen(coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TetGen's Delaunay tetrahedralization: (simplices, neighbours opposite each vertex, -1 on the hull)."""
+    from meshpy.tet import MeshInfo, Options, build
+
+    info = MeshInfo()
+    info.set_points(coords)
+    try:
+        out = build(info, options=Options(TETGEN_SWITCHES))
+    except RuntimeError as exc:  # flat or collinear clouds: TetGen error code 10
+        raise BackendError(f"TetGen could not triangulate the cloud ({exc}); PRINTPREP_DELAUNAY=qhull tries Qhull") from exc
+    return _rows(out.elements, 4), _rows(out.neighbors, 4)
+
+
+def _rows(array: Any, width: int) -> np.ndarray:
+    """A MeshPy array as (n, width) int64. MeshPy gives rows one at a time; chaining them into
+    ``np.fromiter`` is 4x faster than ``np.array`` of the rows (0.43 s for 1.76M tetrahedra)."""
+    n = len(array)
+    flat = itertools.chain.from_iterable(map(array.__getitem__, range(n)))
+    return np.fromiter(flat, dtype=np.int64, count=n * width).reshape(n, width)
 
 
 CHUNK = 1 << 15  # rows per block of the per-simplex formulas: their temporaries stay in cache (5x faster)

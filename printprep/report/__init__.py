@@ -196,6 +196,7 @@ def _meshing(result: JobResult) -> dict[str, Any] | None:
         "spacing": mca.spacing,
         "points": mca.n_points,
         "simplices": mca.n_simplices,
+        "delaunay": mca.delaunay,
         "flat_simplices": mca.n_flat,
         "stats": {k: v for k, v in mca.stats.items() if k != "ladder"},
         "ladder": mca.stats.get("ladder"),

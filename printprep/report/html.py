@@ -118,7 +118,7 @@ def render_html(r: dict[str, Any], embedded: dict[str, str]) -> str:
         parts.append(_table([("rule", mm["rule"]), ("alpha", mm["alpha"]), ("alpha unit", mm["alpha_units"]), ("solid (carved, manifold)", mm["solid"]),
                              ("planar cloud", mm["planar"]), ("spectrum min", mm["spectrum"]["min"]), ("spectrum median", mm["spectrum"]["median"]),
                              ("spectrum max", mm["spectrum"]["max"]), ("point spacing (median)", mm["spacing"]), ("points", mm["points"]),
-                             ("tetrahedra / triangles", mm["simplices"])] + [(f"time {k} (s)", val) for k, val in mm["timings_s"].items()]))
+                             ("tetrahedra / triangles", mm["simplices"]), ("Delaunay by", mm["delaunay"])] + [(f"time {k} (s)", val) for k, val in mm["timings_s"].items()]))
     i = r["input"]
     parts.append("<h2>Input</h2>")
     parts.append(_table([(k, val) for k, val in i.items() if not isinstance(val, dict)] + [(f"thinning {k}", val) for k, val in (i.get("thinning") or {}).items()]))

@@ -1,0 +1,122 @@
+"""TetGen (MeshPy, an optional extra) against Qhull: the same tetrahedra wherever they have
+volume, and the same solid, so printprep may take whichever is installed."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from printprep.analysis.deviation import point_mesh_distance
+from printprep.errors import BackendError, InputError
+from printprep.io import read_cloud
+from printprep.mca import analyse, mesh_cloud
+from printprep.mca.delaunay import delaunay_engine
+
+from conftest import EXAMPLE, invoke, surface_sample
+
+pytest.importorskip("meshpy.tet")
+
+
+def _canonical(s: np.ndarray) -> np.ndarray:
+    s = np.sort(s, axis=1)
+    return s[np.lexsort(s.T[::-1])]
+
+
+def _both(monkeypatch: pytest.MonkeyPatch, points: np.ndarray, fn=analyse):  # type: ignore[no-untyped-def]
+    out = {}
+    for engine in ("qhull", "tetgen"):
+        monkeypatch.setenv("PRINTPREP_DELAUNAY", engine)
+        out[engine] = fn(points)
+    return out["qhull"], out["tetgen"]
+
+
+@pytest.mark.parametrize("mesh_name", ["c3d_spot.obj", "trimesh_20mm-xyz-cube.stl"])
+def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.MonkeyPatch, mesh_name: str) -> None:
+    """Samples of flat CAD faces hold many coplanar fours: the two programs may tile those planes
+    with different flat tetrahedra, and nothing else."""
+    pts, _ = surface_sample(mesh_name, 8_000)
+    a, b = _both(monkeypatch, pts)
+    assert (a.tri.engine, b.tri.engine) == ("qhull", "tetgen")
+    np.testing.assert_array_equal(a.tri.coords, b.tri.coords)
+
+    def with_volume(tri) -> np.ndarray:  # type: ignore[no-untyped-def]
+        q = tri.coords[tri.simplices]
+        longest = np.max([np.linalg.norm(q[:, i] - q[:, j], axis=1) for i in range(4) for j in range(i + 1, 4)], axis=0)
+        return _canonical(tri.simplices[6 * tri.size / tri.scale**3 > 1e-7 * longest**3])
+
+    sa, sb = with_volume(a.tri), with_volume(b.tri)
+    assert len(sa) > 0.5 * len(a.tri.simplices)
+    np.testing.assert_array_equal(sa, sb)
+    # TetGen's neighbours follow Qhull's convention: opposite vertex j, -1 across the hull
+    t, nb = b.tri.simplices, b.tri.neighbors
+    for j in range(4):
+        inner = nb[:, j] >= 0
+        facet = np.delete(t, j, axis=1)[inner]
+        assert all((t[nb[inner, j]] == facet[:, [k]]).any(axis=1).all() for k in range(3))
+    assert (nb < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
+
+
+@pytest.mark.parametrize("cloud", ["kitten", "spot"])
+def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
+    """The kitten comes out face for face the same; on Spot 4 of 36k faces lie differently
+    over a sliver, within the coordinates' perturbation (1e-10 of the extent)."""
+    pts = read_cloud(EXAMPLE).points if cloud == "kitten" else surface_sample("c3d_spot.obj", 20_000)[0]
+    a, b = _both(monkeypatch, pts, mesh_cloud)
+    assert (a.delaunay, b.delaunay) == ("qhull", "tetgen")
+    fa, fb = _canonical(a.mesh.faces), _canonical(b.mesh.faces)
+    assert len(fa) == len(fb) and a.alpha == b.alpha
+    np.testing.assert_array_equal(np.unique(fa), np.unique(fb))
+    assert abs(a.mesh.volume - b.mesh.volume) <= 1e-9 * abs(a.mesh.volume)
+    only_a = np.array(sorted(set(map(tuple, fa)) - set(map(tuple, fb))), dtype=np.int64).reshape(-1, 3)
+    assert len(only_a) <= 1e-3 * len(fa)
+    if cloud == "kitten":
+        assert len(only_a) == 0
+    if len(only_a):
+        centres = a.mesh.vertices[only_a].mean(axis=1)
+        assert point_mesh_distance(b.mesh, centres).max() <= 1e-8 * a.mesh.diagonal
+
+
+def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+    assert delaunay_engine() == "tetgen"  # installed here
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "cgal")
+    with pytest.raises(InputError, match="PRINTPREP_DELAUNAY='cgal'"):
+        delaunay_engine()
+    monkeypatch.setitem(sys.modules, "meshpy.tet", None)  # as if MeshPy were not installed
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+    assert delaunay_engine() == "qhull"
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "tetgen")
+    with pytest.raises(InputError, match=r"printprep\[tetgen\]"):
+        delaunay_engine()
+
+
+def test_when_tetgen_fails_an_automatic_choice_goes_to_qhull(monkeypatch: pytest.MonkeyPatch) -> None:
+    """TetGen stops with an error on coplanar points in 3D (planar clouds never reach it: they are
+    triangulated in their plane). Chosen automatically, Qhull takes over; chosen by name, the
+    error surfaces."""
+    from printprep.mca import delaunay
+
+    flat = np.column_stack([np.random.default_rng(3).random((200, 2)), np.zeros(200)])
+    with pytest.raises(BackendError, match="TetGen could not triangulate"):
+        delaunay._tetgen(flat)
+    cloud = np.random.default_rng(5).random((400, 3))
+    tetgen = delaunay._tetgen
+    monkeypatch.setattr(delaunay, "_tetgen", lambda coords: tetgen(flat))
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+    assert analyse(cloud).tri.engine == "qhull"
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "tetgen")
+    with pytest.raises(BackendError, match="PRINTPREP_DELAUNAY=qhull"):
+        analyse(cloud)
+    assert analyse(flat).tri.engine == "qhull"  # planar: 2D, always Qhull
+
+
+def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "tetgen")
+    res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k.stl")
+    assert res.exit_code == 0, res.output
+    assert "Delaunay by TetGen (MeshPy)" in res.output
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
+    res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k2.stl")
+    assert "Delaunay by Qhull (scipy)" in res.output
