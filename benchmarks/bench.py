@@ -5,7 +5,8 @@
 
 Each measurement runs in its own process (peak RSS is that process's ru_maxrss). For every
 input the bare `scipy.spatial.Delaunay` of the same points is timed too, as the floor of a
-Qhull-based MCA, and Open3D's alpha shape where Open3D is installed. Results go to
+Qhull-based MCA, and Open3D's alpha shape where Open3D is installed. `run` is timed with
+Qhull and, where MeshPy is installed (printprep[tetgen]), again with TetGen. Results go to
 benchmarks/results/latest.json; benchmarks/README.md keeps the latest table.
 """
 
@@ -45,10 +46,13 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_run(path: str, pictures: bool) -> dict:
+def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
     """printprep's whole job on one input, as `printprep run` does it (runs in a child process):
-    load, MCA, validation (PyMeshLab's checks in their child while the report's analyses run
-    here), repair where needed, binary STL + JSON sidecar, the report."""
+    load, MCA with the Delaunay ``engine``, validation (PyMeshLab's checks in their child while
+    the report's analyses run here), repair where needed, binary STL + JSON sidecar, the report."""
+    import os
+
+    os.environ["PRINTPREP_DELAUNAY"] = engine
     from printprep.pipeline import Job, run_job
     from printprep.profiles import load_profile
 
@@ -69,7 +73,7 @@ def one_run(path: str, pictures: bool) -> dict:
     t["report"] = tm.get("report_analyses", 0.0) + tm.get("report", 0.0)
     t["total"] = wall
     mca = result.mca
-    return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": mca.n_points, "tetrahedra": mca.n_simplices,
+    return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": mca.n_points, "tetrahedra": mca.n_simplices, "delaunay": mca.delaunay,
             "faces": len(result.mesh.faces), "printable": bool(result.printable), "alpha_multiple": mca.stats.get("multiple_of_spacing")}
 
 
@@ -133,7 +137,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.child:
         kind, *rest = args.child
-        fn = {"run": lambda p, pic: one_run(p, pic == "1"), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
+        fn = {"run": lambda p, pic, engine: one_run(p, pic == "1", engine), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
               "pictures": lambda n: one_pictures(int(n))}[kind]
         print(json.dumps(fn(*rest)))
         return
@@ -149,12 +153,18 @@ def main() -> None:
         has_o3d = True
     except ImportError:
         has_o3d = False
+    try:
+        import meshpy.tet  # noqa: F401
+
+        engines = ["qhull", "tetgen"]
+    except ImportError:
+        engines = ["qhull"]
     rows = []
     for label, path in inputs:
         print(f"... {label}", file=sys.stderr)
         q = child("qhull", str(path))
-        r = child("run", str(path), "0")
-        row = {"input": label, "qhull": q, "run": r}
+        runs = {engine: child("run", str(path), "0", engine) for engine in engines}
+        row = {"input": label, "qhull": q, "run": runs["qhull"], "runs": runs}
         if has_o3d:
             row["open3d"] = child("open3d", str(path), "5")
         rows.append(row)
@@ -168,19 +178,21 @@ def main() -> None:
 
 def table(doc: dict) -> str:
     stages = ["load", "delaunay", "radii", "alpha", "manifold", "boundary", "validation", "repair", "export", "report", "total"]
-    lines = ["| input | points | bare Qhull s | " + " | ".join(stages) + " | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
+    lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
              "|---|---|---|" + "---|" * len(stages) + "---|---|---|"]
     for row in doc["rows"]:
-        r, q = row["run"], row["qhull"]
-        if "error" in r or "error" in q:
-            lines.append(f"| {row['input']} | error: {r.get('error') or q.get('error')} |")
-            continue
-        st = r["stages_s"]
-        after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"]
-        lines.append(
-            f"| {row['input']} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st[s]:.2f}" for s in stages)
-            + f" | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
-        )
+        q = row["qhull"]
+        for engine, r in row.get("runs", {"qhull": row["run"]}).items():
+            label = f"{row['input']}, {engine}"
+            if "error" in r or "error" in q:
+                lines.append(f"| {label} | error: {r.get('error') or q.get('error')} |")
+                continue
+            st = r["stages_s"]
+            after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"]
+            lines.append(
+                f"| {label} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st[s]:.2f}" for s in stages)
+                + f" | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
+            )
     if doc.get("pictures_1m_faces"):
         p = doc["pictures_1m_faces"]
         lines.append(f"\nReport pictures (4 figures x 4 views) of a {p['faces']:,}-face mesh: {p['pictures_s']:.2f} s")
