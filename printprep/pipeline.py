@@ -177,9 +177,10 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
 
 
 def _later_imports() -> None:
-    """What validation and the report will import, imported while Qhull runs on the other core
-    (trimesh alone takes 0.45 s); PyMeshLab imported here is inherited by every forked child."""
-    import pymeshlab  # noqa: F401
+    """What the report will import, imported while Qhull runs on the other core (trimesh alone
+    takes 0.45 s). Not PyMeshLab: imported outside the main thread, its Qt libraries corrupted
+    the heap at interpreter exit in 1 run of 10 ("malloc_consolidate(): unaligned fastbin chunk
+    detected"); the forked children import it themselves."""
     import trimesh  # noqa: F401
 
     import printprep.report  # noqa: F401
