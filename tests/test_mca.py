@@ -10,6 +10,7 @@ from trimesh.proximity import closest_point
 
 from printprep.errors import InputError
 from printprep.mca import analyse, extract, mesh_cloud
+from printprep.mca import solid as S
 from printprep.mca.delaunay import _circumradii, facet_radius
 from printprep.validate import validate
 
@@ -187,7 +188,6 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
     """Tent removals: fewer points deep inside, and the surface still a closed 2-manifold."""
     from printprep.analysis.deviation import point_mesh_distance
     from printprep.mca import _compact, _perturbed
-    from printprep.mca import solid as S
 
     pts, truth = spot_20k
     an = analyse(pts)
@@ -232,6 +232,29 @@ def test_qhull_options_give_scipys_default_triangulation(cloud: str) -> None:
 
     assert "Q5" in QHULL_OPTIONS
     np.testing.assert_array_equal(canonical(tri.simplices), canonical(ref.simplices.astype(np.int64)))
+
+
+@pytest.mark.parametrize("mesh_name", ["trimesh_teapot.stl", "trimesh_bunny_zipper_res2.ply", "trimesh_20mm-xyz-cube.stl"])
+def test_local_looks_leave_nothing_singular_on_the_whole_surface(mesh_name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """make_manifold looks at the whole surface once, then only near its flips (see its
+    docstring); a whole-surface look at the final solid must find nothing. The teapot and the
+    bunny take 40-80 rounds of local fixes."""
+    pts, _ = surface_sample(mesh_name, 20_000, noise=1e-4)
+    an = analyse(pts)
+    res = extract(an)
+    faces = res.mesh.faces
+    assert len(S.singular_edges(faces, len(res.mesh.vertices))) == 0
+    assert len(S.singular_vertices(faces, len(res.mesh.vertices))) == 0
+    rounds = []
+    orig = S._singular
+
+    def counting(tri, solid, star, near):  # type: ignore[no-untyped-def]
+        rounds.append(near is None)
+        return orig(tri, solid, star, near)
+
+    monkeypatch.setattr(S, "_singular", counting)
+    S.make_manifold(an.tri, an.dual, S.carve(an.dual, res.alpha), alpha=res.alpha, carved=True)
+    assert rounds.count(True) == 1 and len(rounds) > 3  # one whole-surface look, then local ones
 
 
 def test_singular_vertices_finds_a_pinch() -> None:

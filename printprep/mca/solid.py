@@ -401,6 +401,13 @@ def make_manifold(
     that share no simplex; an option that would undo an earlier flip is avoided, and
     when nothing else helps the smaller solid runs are carved. Only the surroundings
     of the last round's flips are examined again, so a round costs what it changes.
+
+    Why looking near the flips is enough: the first round looks at the whole surface.
+    Whether a vertex or edge is singular depends only on the boundary faces through it,
+    and a flip changes only the faces of the flipped simplices, whose vertices are all
+    looked at next round, with every element still singular. The vertex test is inexact
+    only at vertices on a singular edge, and those are looked at again too. (A last look
+    at the whole surface, kept until this was measured, found nothing on 14 clouds.)
     ``carved``: the solid came from ``carve``, which leaves no voids, so the first void
     filling is skipped (the result is the same).
     """
@@ -424,11 +431,8 @@ def make_manifold(
             solid = filled
             if len(grew):  # filling voids can make new singularities next to them
                 near = np.unique(tri.simplices[grew].ravel())
-            elif near is None:
-                break  # a look at the whole surface found nothing: done
-            else:
-                near = None  # confirm once on the whole surface
-            continue
+                continue
+            break  # nothing singular is left: see the docstring for why a local look suffices
         late = rounds > LATE_ROUND  # from then on only carving, which must end
         for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
             new = _flip_around(
