@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -20,9 +21,10 @@ EXAMPLE = Path(__file__).parent.parent / "examples" / "kitten.xyz"
 
 @pytest.fixture(autouse=True)
 def qhull_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The suite meshes with Qhull, the Delaunay every install has; tests of TetGen set
-    PRINTPREP_DELAUNAY themselves (test_delaunay_engines.py)."""
-    monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
+    """The suite meshes with Qhull, the Delaunay every install has, whatever else is installed;
+    PRINTPREP_TEST_DELAUNAY=tetgen runs it on TetGen instead. Tests of the choice itself set
+    PRINTPREP_DELAUNAY (test_delaunay_engines.py)."""
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", os.environ.get("PRINTPREP_TEST_DELAUNAY", "qhull"))
 
 
 @pytest.fixture

@@ -207,10 +207,11 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
 
 
 @pytest.mark.parametrize("cloud", ["spot", "cube", "grid", "planar"])
-def test_qhull_options_give_scipys_default_triangulation(cloud: str) -> None:
+def test_qhull_options_give_scipys_default_triangulation(cloud: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Q5 (no outer-plane correction) must not change a single simplex."""
     from scipy.spatial import Delaunay
 
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
     from printprep.mca.delaunay import QHULL_OPTIONS
 
     if cloud == "spot":
