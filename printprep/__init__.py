@@ -14,6 +14,7 @@ from printprep.mesh import Mesh
 
 __all__ = [
     "__version__",
+    "no_huge_pages",
     "BackendError",
     "Cloud",
     "InputError",
@@ -25,6 +26,23 @@ __all__ = [
     "read_mesh",
     "write_mesh",
 ]
+
+
+def no_huge_pages() -> None:
+    """Stop NumPy asking the kernel for transparent huge pages for large arrays (the CLI does this
+    at start; NUMPY_MADVISE_HUGEPAGE=1 keeps NumPy's default). On this project's machine the
+    first touch of those pages made the MCA after TetGen 1.25x slower (270k points: 6.4 s against
+    5.2 s) and changed nothing after Qhull, whose own allocations leave memory to reuse."""
+    import os
+
+    import numpy as np
+
+    if "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        return
+    core = getattr(np, "_core", None) or getattr(np, "core", None)
+    setter = getattr(getattr(core, "multiarray", None), "_set_madvise_hugepage", None)
+    if setter is not None:  # a private NumPy switch (1.x and 2.x); without it nothing changes
+        setter(False)
 
 
 def library_versions() -> dict[str, str]:

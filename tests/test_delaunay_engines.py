@@ -120,3 +120,22 @@ def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_pa
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
     res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k2.stl")
     assert "Delaunay by Qhull (scipy)" in res.output
+
+
+def test_no_huge_pages_turns_numpys_madvise_off_unless_the_user_chose(monkeypatch: pytest.MonkeyPatch) -> None:
+    from printprep import no_huge_pages
+
+    multiarray = np._core.multiarray  # type: ignore[attr-defined]
+    if not hasattr(multiarray, "_get_madvise_hugepage"):
+        pytest.skip("this NumPy has no huge-page switch")
+    before = multiarray._get_madvise_hugepage()
+    try:
+        multiarray._set_madvise_hugepage(True)
+        monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")
+        no_huge_pages()
+        assert multiarray._get_madvise_hugepage() is True  # the user's choice stands
+        monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE")
+        no_huge_pages()
+        assert multiarray._get_madvise_hugepage() is False
+    finally:
+        multiarray._set_madvise_hugepage(before)

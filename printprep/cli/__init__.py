@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from printprep import __version__, library_versions
+from printprep import __version__, library_versions, no_huge_pages
 
 app = typer.Typer(
     name="printprep",
@@ -47,4 +47,5 @@ def main() -> None:
     # being written ``atomic_output`` turns these signals into a clean-up.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    no_huge_pages()
     app()
