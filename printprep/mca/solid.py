@@ -272,10 +272,12 @@ def _flip_around(
     # Fix only elements that share no simplex with a lower-numbered one this round:
     # simultaneous fixes of neighbouring elements undo each other.
     # (Random priorities instead of ids were tried: no faster, and worse surfaces on Spot.)
-    owner = np.full(tri.n_simplices, len(elements))
-    np.minimum.at(owner, t_of, e_of)
+    # (numbered among the simplices involved only: a round costs what it touches, not the triangulation)
+    _, t_local = np.unique(t_of, return_inverse=True)
+    owner = np.full(t_local.max(initial=-1) + 1, len(elements))
+    np.minimum.at(owner, t_local, e_of)
     free = np.ones(len(elements), bool)
-    free[e_of[owner[t_of] != e_of]] = False
+    free[e_of[owner[t_local] != e_of]] = False
     keep_pairs = free[e_of]
     t_of, e_of = t_of[keep_pairs], e_of[keep_pairs]
     n_t = tri.n_simplices
