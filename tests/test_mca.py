@@ -89,6 +89,26 @@ def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
     assert p99 < 0.004  # 99% of the surface within 0.4% of the diagonal
 
 
+@pytest.mark.parametrize("seed", [3, 11])
+def test_no_fins_from_manifold_resolution(seed: int) -> None:
+    """Spot 20k samples on which resolving singular elements by volume alone filled slivers and dug
+    out large interior tetrahedra: faces 34-36 x alpha long, surface up to 10% of the diagonal off
+    the truth (seed 11: 99th percentile 7.9%, volume -2.6%). See solid.SLIVER_SHARE, LARGE_EDGE."""
+    import trimesh
+
+    pts, truth = surface_sample("c3d_spot.obj", 20_000, seed=seed)
+    res = mesh_cloud(pts)
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
+    tri = res.mesh.vertices[res.mesh.faces]
+    longest = np.max([np.linalg.norm(tri[:, i] - tri[:, (i + 1) % 3], axis=1) for i in range(3)])
+    assert longest < 10 * res.alpha  # measured 7.8 x (seed 3), 4.1 x (seed 11)
+    sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 10_000, seed=5)
+    _, d, _ = closest_point(truth, sample)
+    assert d.max() < 0.02 * truth.scale  # measured 1.42% and 0.81% of the diagonal
+    if seed == 11:
+        assert p99 < 0.004  # 0.370%
+
+
 def test_auto_spot_with_noise() -> None:
     pts, truth = surface_sample("c3d_spot.obj", 20_000, noise=0.0002)
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)

@@ -26,6 +26,14 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, mini
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
 
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
+# What a flip costs: a simplex's volume, but at least SLIVER_SHARE of the regular simplex's on its
+# longest edge; LARGE_EDGE x alpha: the last-resort removal spares simplices with a longer edge. By volume
+# alone, a sliver of four far-apart points is a cheap fill, and the last resort dug out large interior
+# tetrahedra: on Spot 20k samples (seeds 1-14) that made faces up to 34 x alpha long, 99th percentile
+# 2.8% and 7.9% of the diagonal on two seeds (volume -2.6%). Both rules together: 0.40% and 0.37%.
+REGULAR = {2: 4 / np.sqrt(3), 3: 6 * np.sqrt(2)}  # edge^dim / size of the regular triangle, tetrahedron
+SLIVER_SHARE = 1e-3
+LARGE_EDGE = 4.0
 __all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "uncover", "drop_small_regions"]
 
 
@@ -259,14 +267,15 @@ def _incidence(tri: Triangulation, elements: np.ndarray, star: _VertexStar) -> t
 
 def _flip_around(
     tri: Triangulation, solid: np.ndarray, elements: np.ndarray, *, mode: str, flipped: np.ndarray, star: _VertexStar, fill_limit: float = np.inf,
-    late_filled: np.ndarray | None = None,
+    late_filled: np.ndarray | None = None, large_edge: float = np.inf,
 ) -> np.ndarray:
     """Leave one solid and one empty run of simplices around each singular element.
 
     Around a singular vertex or edge the simplices fall into runs of the same state
     (connected through facets that hold the element). Either every solid run but the
     largest is carved away, or every empty run but the largest is filled, whichever
-    changes less volume; the exterior counts as an empty run of infinite volume.
+    changes less volume (each simplex counting at least a share of the regular simplex on its longest
+    edge, see SLIVER_SHARE); the exterior counts as an empty run of infinite volume.
     """
     t_of, e_of = _incidence(tri, elements, star)
     # Fix only elements that share no simplex with a lower-numbered one this round:
@@ -300,7 +309,8 @@ def _flip_around(
     m = len(t_of)
     r, c = np.concatenate(rows), np.concatenate(cols)
     _, group = connected_components(coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(m, m)).tocsr(), directed=False)
-    vol = np.where(tri.flat[t_of], 0.0, tri.size[t_of])
+    longest = _longest_edge(tri, t_of)
+    vol = np.where(tri.flat[t_of], 0.0, np.maximum(tri.size[t_of], SLIVER_SHARE * longest**tri.dim / REGULAR[tri.dim]))
     hull_run = ((tri.neighbors[t_of] < 0) & holds).any(axis=1)  # a hull facet at the element: the exterior
     g_vol = np.bincount(group, weights=vol, minlength=group.max() + 1)
     g_hull = np.bincount(group, weights=hull_run & ~solid[t_of], minlength=len(g_vol)) > 0
@@ -340,8 +350,8 @@ def _flip_around(
         refill = np.bincount(e_of, weights=~keep[group] & ~solid[t_of] & late_filled[t_of], minlength=k) > 0
         fill |= single_solid_run & (cost_fill <= np.maximum(fill_limit, tot_solid)) & ~refill
     change = ~keep[group] & np.where(solid[t_of], ~fill[e_of], fill[e_of])
-    if mode == "remove":  # last resort: take the element off the surface altogether
-        change |= solid[t_of] & ~fill[e_of]
+    if mode == "remove":  # last resort: take the element off the surface, sparing large simplices
+        change |= solid[t_of] & ~fill[e_of] & (longest <= large_edge)
     if mode == "purge":  # when even that changed nothing
         change = solid[t_of].copy()
     change &= solid[t_of] | ~tri.flat[t_of]  # a flat simplex is never filled: it would be shed again
@@ -349,6 +359,13 @@ def _flip_around(
     out = solid.copy()
     out[t_of[change]] = ~solid[t_of[change]]
     return out
+
+
+def _longest_edge(tri: Triangulation, tets: np.ndarray) -> np.ndarray:
+    """Longest edge of each of the given simplices, in cloud units."""
+    q = tri.coords[tri.simplices[tets]]
+    d = q.shape[1]
+    return np.max([np.linalg.norm(q[:, i] - q[:, j], axis=1) for i in range(d) for j in range(i + 1, d)], axis=0) * tri.scale
 
 
 def _shed_flat(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
@@ -438,7 +455,8 @@ def make_manifold(
         late = rounds > LATE_ROUND  # from then on only carving, which must end
         for mode in ("carve", "remove", "purge") if late else ("min", "free", "carve", "remove", "purge"):
             new = _flip_around(
-                tri, solid, bad, mode=mode, flipped=flipped, star=star, fill_limit=alpha**tri.dim, late_filled=late_filled
+                tri, solid, bad, mode=mode, flipped=flipped, star=star, fill_limit=alpha**tri.dim, late_filled=late_filled,
+                large_edge=LARGE_EDGE * alpha,
             )
             if not (new == solid).all():
                 break
