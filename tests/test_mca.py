@@ -119,14 +119,14 @@ def test_auto_cube_volume() -> None:
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's 0.5 mm deep engraved letters at 20k points (p99 1.16% of the diagonal)")
+@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's 0.5 mm deep engraved letters at 20k points (p99 0.91% of the diagonal)")
 def test_auto_cube_surface_follows_engraving() -> None:
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
     assert p99 < 0.004
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 19 of 20k points in concave creases lie up to 0.77% of the diagonal inside the solid")
+@pytest.mark.xfail(strict=True, reason="known gap: 9 of 20k points in concave creases lie up to 0.75% of the diagonal inside the solid")
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
     pts, truth = spot_20k
     _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
@@ -286,3 +286,25 @@ def test_singular_vertices_finds_a_pinch() -> None:
     assert len(singular_vertices(tet, 4)) == 0
     two = np.vstack([tet, tet + 3])  # vertex 3 is shared by both
     np.testing.assert_array_equal(singular_vertices(two, 7), [3])
+
+
+def test_auto_alpha_comes_down_to_where_the_carving_seals() -> None:
+    """The ladder's first sealed rung over-shoots the sealing alpha by up to half a spacing; the
+    chosen alpha is the step in between where the solid's volume jumps (Spot 20k, seed 7: 4.6
+    spacings against the rung's 5.0; 99th percentile 0.38% against 0.47% of the diagonal)."""
+    from printprep.mca.alpha import PLATEAU_TOLERANCE
+
+    pts, truth = surface_sample("c3d_spot.obj", 20_000, seed=7)
+    an = analyse(pts)
+    res = extract(an)
+    ladder = res.stats["ladder"]
+    assert ladder[-1].get("sealing") and res.alpha == ladder[-1]["alpha"]
+    rungs = [r for r in ladder if not r.get("sealing")]
+    below = max(r["alpha"] for r in rungs if r["alpha"] < res.alpha)
+    assert below < res.alpha < 5.0 * an.spacing
+    # just below the chosen alpha the carving still leaks; at it, the solid holds the plateau's volume
+    leak = float(an.tri.size[S.carve(an.dual, np.nextafter(res.alpha, 0))].sum())
+    sealed = float(an.tri.size[S.carve(an.dual, res.alpha)].sum())
+    assert leak < (1 - PLATEAU_TOLERANCE) * rungs[-1]["volume"] <= sealed
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
+    assert p99 < 0.004

@@ -143,7 +143,10 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     alpha only bridges concavities: the volume creeps up. The rule walks a ladder of
     multiples of the median point spacing and takes the first rung whose volume is
     within PLATEAU_TOLERANCE of the next rung's, with the same number of
-    significant regions (shells): sealed, and not yet bridging.
+    significant regions (shells): sealed, and not yet bridging. When the rung below
+    leaked, alpha is brought down to where the carving seals (``_sealing_alpha``): a rung
+    over-shoots it by up to half a spacing, which bridges more (Spot 20k, seed 7: sealed at
+    4.6 spacings against the rung's 5.0, surface 99th percentile 0.38% against 0.47%).
     """
     ladder: list[dict[str, Any]] = []
     alphas = [m * spacing for m in AUTO_LADDER if m * spacing < spec.max] + [spec.max]  # the top seals anything
@@ -161,6 +164,13 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
                 r0, r1 = (_regions(tri, dual, s) for s in solids[-2:])
                 ladder[-2]["regions"], ladder[-1]["regions"] = r0, r1
                 if r0 == r1:
+                    if len(rows) >= 3 and rows[-3][1] < (1 - PLATEAU_TOLERANCE) * v1:  # the rung below leaked
+                        sealed = _sealing_alpha(tri, dual, rows[-3][0], a0, (1 - PLATEAU_TOLERANCE) * v1)
+                        solid = carve(dual, sealed)
+                        if sealed < a0 and _regions(tri, dual, solid) == r0:
+                            ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[solid].sum()),
+                                           "regions": r0, "sealing": True})
+                            return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
                     return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
         solids = solids[-2:]
     # No plateau: the largest multiple of the spacing that holds a solid; the spectrum's
@@ -168,6 +178,21 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     proper = [r for r in rows[:-1] if r[1] > 0]
     best = proper[-1] if proper else rows[-1]
     return AutoChoice(best[0], best[0] / spacing, spacing, ladder, False)
+
+
+def _sealing_alpha(tri: Triangulation, dual: Dual, leaking: float, sealed: float, target: float) -> float:
+    """The smallest alpha in (leaking, sealed] whose carved solid holds ``target`` volume.
+
+    The solid at alpha is every simplex whose escape radius is at most alpha, so its volume
+    grows in steps at the escape radii: sorting those between the two rungs finds the step
+    exactly (the widest gap in the sampling, which the rung above over-shoots by up to a rung)."""
+    esc = dual.escape
+    between = np.nonzero((esc > leaking) & (esc <= sealed))[0]
+    base = float(tri.size[esc <= leaking].sum())
+    order = between[np.argsort(esc[between], kind="stable")]
+    grown = base + np.cumsum(tri.size[order])
+    at = int(np.searchsorted(grown, target))
+    return float(esc[order[at]]) if at < len(order) else sealed
 
 
 def _regions(tri: Triangulation, dual: Dual, solid: np.ndarray) -> int:
