@@ -161,16 +161,20 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
         if len(rows) >= 2:
             (a0, v0), (_, v1) = rows[-2], rows[-1]
             if v0 > 0 and v0 >= (1 - PLATEAU_TOLERANCE) * v1:  # regions only where the volume says plateau
-                r0, r1 = (_regions(tri, dual, s) for s in solids[-2:])
-                ladder[-2]["regions"], ladder[-1]["regions"] = r0, r1
+                r1 = _regions(tri, dual, solids[-1])
+                ladder[-1]["regions"] = r1
+                if len(rows) >= 3 and rows[-3][1] < (1 - PLATEAU_TOLERANCE) * v1:  # the rung below leaked
+                    # the same test, between the rungs: the smallest alpha within the tolerance of the
+                    # next rung's volume, with its number of regions
+                    sealed = _sealing_alpha(tri, dual, rows[-3][0], a0, (1 - PLATEAU_TOLERANCE) * v1)
+                    solid = carve(dual, sealed)
+                    if sealed < a0 and _regions(tri, dual, solid) == r1:
+                        ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[solid].sum()),
+                                       "regions": r1, "sealing": True})
+                        return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
+                r0 = _regions(tri, dual, solids[-2])
+                ladder[-2]["regions"] = r0
                 if r0 == r1:
-                    if len(rows) >= 3 and rows[-3][1] < (1 - PLATEAU_TOLERANCE) * v1:  # the rung below leaked
-                        sealed = _sealing_alpha(tri, dual, rows[-3][0], a0, (1 - PLATEAU_TOLERANCE) * v1)
-                        solid = carve(dual, sealed)
-                        if sealed < a0 and _regions(tri, dual, solid) == r0:
-                            ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[solid].sum()),
-                                           "regions": r0, "sealing": True})
-                            return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
                     return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
         solids = solids[-2:]
     # No plateau: the largest multiple of the spacing that holds a solid; the spectrum's
