@@ -23,7 +23,7 @@ from printprep.mesh import Mesh, face_areas
 
 __all__ = ["Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
-SCHEMA_VERSION = "printprep.validation/1"
+SCHEMA_VERSION = "printprep.validation/2"  # 2: metrics.holes (boundary loops, counted in-process) replaced holes_pymeshlab
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
 
 

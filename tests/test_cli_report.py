@@ -84,7 +84,7 @@ def test_validate_json_schema(runner) -> None:
     result = invoke(runner, "validate", MESHES / "trimesh_teapot.stl", "--json")
     assert result.exit_code == 3
     doc = json.loads(result.output[result.output.index("{"): result.output.rindex("}") + 1])
-    assert doc["schema"] == "printprep.validation/1" and doc["printable"] is False
+    assert doc["schema"] == "printprep.validation/2" and doc["printable"] is False
     assert set(doc["failed"]) >= {"boundary_edges", "non_manifold_vertices", "self_intersections"}
     ok = invoke(runner, "validate", MESHES / "trimesh_20mm-xyz-cube.stl", "--profile", "prusa-mini")
     assert ok.exit_code == 0 and "printable" in ok.output

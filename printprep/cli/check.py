@@ -42,7 +42,7 @@ def _print_validation(val: Validation) -> None:
 def validate_cmd(
     mesh: Annotated[Path, typer.Argument(help="The mesh to check (.stl .obj .ply .off .3mf).")],
     profile: Annotated[str | None, typer.Option(help=profile_option_help())] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (schema printprep.validation/1).")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON (schema printprep.validation/2).")] = False,
     units: Annotated[Units, typer.Option(help="Units of the file.")] = Units.mm,
 ) -> None:
     """Is the mesh printable? Every check with its count; exit 0 printable, 3 not."""
