@@ -1,6 +1,6 @@
-"""Steps 1-2 of the MCA: planarity, Delaunay, circumradii (vectorised, no loops).
+"""Steps 1-2 of the MCA: planarity, Delaunay (Qhull, or TetGen when installed), circumradii (vectorised, no loops).
 
-Points are centred and scaled to unit size before Qhull sees them (coordinates of
+Points are centred and scaled to unit size before Qhull or TetGen sees them (coordinates of
 1e12 or 1e-9 mesh the same as millimetres); radii are reported in the cloud's units.
 """
 
@@ -49,7 +49,7 @@ class Triangulation:
     ----------
     dim : 2 or 3
     engine : "qhull" or "tetgen", the program that triangulated
-    coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates Qhull saw
+    coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates the triangulation was made of
     centre : (3,) float64, and ``points()`` gives the perturbed points in cloud units
     scale : float, cloud units per normalised unit
     simplices : (t, dim + 1) int64
