@@ -106,29 +106,29 @@ def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
 
 
 # -- the calls (each runs in the child) ---------------------------------------
-def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[dict[str, Any], np.ndarray | None]:
+def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[int, np.ndarray | None]:
     """PyMeshLab's count of non-manifold (pinched) vertices and, optionally, its
     self-intersecting faces (one MeshSet). The selection filter counts the same vertices as
     get_topological_measures (22 test meshes) in half the time: the other measures are
     computed in-process by validation."""
     ms = Mesh(v, f).to_meshset()
     ms.compute_selection_by_non_manifold_per_vertex()
-    topo = {"non_two_manifold_vertices": int(ms.current_mesh().selected_vertex_number())}
+    pinched = int(ms.current_mesh().selected_vertex_number())
     if not self_intersections:
-        return topo, None
+        return pinched, None
     ms.set_selection_none()
     ms.compute_selection_by_self_intersections_per_face()
-    return topo, np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
+    return pinched, np.asarray(ms.current_mesh().face_selection_array(), dtype=bool)
 
 
 def start_checks(mesh: Mesh, *, self_intersections: bool = True) -> Pending:
     """Pinched vertices and the self-intersecting faces, started in one child process
-    (one fork) while the caller goes on; ``.result()`` gives (measures, faces or None)."""
+    (one fork) while the caller goes on; ``.result()`` gives (pinched vertices, faces or None)."""
     _guard(mesh, "validation")
     return Pending("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
 
 
-def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[dict[str, Any], np.ndarray | None]:
+def checks(mesh: Mesh, *, self_intersections: bool = True) -> tuple[int, np.ndarray | None]:
     """``start_checks`` and wait."""
     return start_checks(mesh, self_intersections=self_intersections).result()  # type: ignore[no-any-return]
 

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pymeshlab
     import trimesh
 
-__all__ = ["Mesh", "signed_volume", "face_areas", "face_normals"]
+__all__ = ["Mesh", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
 
 
 @dataclass
@@ -143,5 +143,15 @@ def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Divergence-theorem volume, computed about the centroid to limit round-off."""
     if len(faces) == 0:
         return 0.0
-    tri = vertices[faces] - vertices[faces].reshape(-1, 3).mean(axis=0)
-    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    return float(face_tetrahedra(vertices, faces)[0].sum() / 6.0)
+
+
+def face_tetrahedra(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each face with the mean of all corners (the origin, which limits round-off): six times
+    the tetrahedron's signed volume (m,), the sum of its corners less the origin (m, 3), and the
+    origin (3,)."""
+    tri = vertices[faces]
+    origin = tri.reshape(-1, 3).mean(axis=0)
+    tri = tri - origin
+    vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
+    return vol6, tri.sum(axis=1), origin

@@ -19,7 +19,7 @@ from scipy.sparse.csgraph import connected_components
 
 from printprep import backend
 from printprep.errors import InputError
-from printprep.mesh import Mesh, face_areas
+from printprep.mesh import Mesh, face_areas, face_tetrahedra
 
 __all__ = ["Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
@@ -115,20 +115,10 @@ def shell_labels(mesh: Mesh) -> tuple[int, np.ndarray]:
     return len(uniq), compact
 
 
-def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int) -> np.ndarray:
-    """(count,) signed volume of each shell."""
-    return np.bincount(labels, weights=_face_tetrahedra(mesh)[0] / 6.0, minlength=count)
-
-
-def _face_tetrahedra(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each face with the mean of all corners (the origin, which limits round-off): six times
-    the tetrahedron's signed volume (m,), the sum of its corners less the origin (m, 3), and the
-    origin (3,)."""
-    tri = mesh.vertices[mesh.faces]
-    origin = tri.reshape(-1, 3).mean(axis=0)
-    tri = tri - origin
-    vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
-    return vol6, tri.sum(axis=1), origin
+def shell_volumes(mesh: Mesh, labels: np.ndarray, count: int, vol6: np.ndarray | None = None) -> np.ndarray:
+    """(count,) signed volume of each shell (``vol6``: ``face_tetrahedra``'s first part, if made)."""
+    vol6 = face_tetrahedra(mesh.vertices, mesh.faces)[0] if vol6 is None else vol6
+    return np.bincount(labels, weights=vol6 / 6.0, minlength=count)
 
 
 def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
@@ -186,8 +176,8 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         duplicates = len(f) - _distinct_faces(f, len(v))
         n_shells, labels = shell_labels(mesh)
         with np.errstate(over="ignore", invalid="ignore"):
-            moments = _face_tetrahedra(mesh)
-            shell_vol = np.bincount(labels, weights=moments[0] / 6.0, minlength=n_shells)
+            moments = face_tetrahedra(v, f)
+            shell_vol = shell_volumes(mesh, labels, n_shells, moments[0])
         # a shell is closed when none of its edges is a boundary or non-manifold edge
         edge_face = topo["face_of_halfedge_edge"].reshape(-1, 3)
         bad_edge = counts[edge_face] != 2
@@ -206,11 +196,9 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
         raise
 
     def finish() -> Validation:
-        pml: dict[str, Any] = {}
         nm_vertices = si = -1
         if pending is not None:
-            pml, si_faces = pending.result()
-            nm_vertices = int(pml["non_two_manifold_vertices"])
+            nm_vertices, si_faces = pending.result()
             si = -1 if si_faces is None else int(si_faces.sum())
         checks = [
             Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
@@ -260,7 +248,7 @@ def _metrics(
     mesh: Mesh, n_shells: int, euler: int, genus: int | None, man_volume: float, holes: int, area: float,
     moments: tuple[np.ndarray, np.ndarray, np.ndarray],
 ) -> dict[str, Any]:
-    vol6, corner_sum, origin = moments  # see _face_tetrahedra: the mesh's volume is vol6.sum() / 6
+    vol6, corner_sum, origin = moments  # see face_tetrahedra: the mesh's volume is vol6.sum() / 6
     with np.errstate(over="ignore", invalid="ignore"):
         b = mesh.bounds
         total = vol6.sum()

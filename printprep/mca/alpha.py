@@ -166,7 +166,7 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
                 if len(rows) >= 3 and rows[-3][1] < (1 - PLATEAU_TOLERANCE) * v1:  # the rung below leaked
                     # the same test, between the rungs: the smallest alpha within the tolerance of the
                     # next rung's volume, with its number of regions
-                    sealed = _sealing_alpha(tri, dual, rows[-3][0], a0, (1 - PLATEAU_TOLERANCE) * v1)
+                    sealed = _sealing_alpha(tri, dual, rows[-3], a0, (1 - PLATEAU_TOLERANCE) * v1)
                     solid = carve(dual, sealed)
                     if sealed < a0 and _regions(tri, dual, solid) == r1:
                         ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[solid].sum()),
@@ -184,15 +184,16 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     return AutoChoice(best[0], best[0] / spacing, spacing, ladder, False)
 
 
-def _sealing_alpha(tri: Triangulation, dual: Dual, leaking: float, sealed: float, target: float) -> float:
-    """The smallest alpha in (leaking, sealed] whose carved solid holds ``target`` volume.
+def _sealing_alpha(tri: Triangulation, dual: Dual, leaking_rung: tuple[float, float], sealed: float, target: float) -> float:
+    """The smallest alpha in (leaking, sealed] whose carved solid holds ``target`` volume
+    (``leaking_rung``: the rung below, (alpha, volume)).
 
     The solid at alpha is every simplex whose escape radius is at most alpha, so its volume
     grows in steps at the escape radii: sorting those between the two rungs finds the step
     exactly (the widest gap in the sampling, which the rung above over-shoots by up to a rung)."""
+    leaking, base = leaking_rung
     esc = dual.escape
     between = np.nonzero((esc > leaking) & (esc <= sealed))[0]
-    base = float(tri.size[esc <= leaking].sum())
     order = between[np.argsort(esc[between], kind="stable")]
     grown = base + np.cumsum(tri.size[order])
     at = int(np.searchsorted(grown, target))
