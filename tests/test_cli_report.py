@@ -250,3 +250,15 @@ def test_deviation_in_a_child_equals_in_process(monkeypatch) -> None:
     assert here is not None and forked is not None
     np.testing.assert_array_equal(here["distance_mm"], forked["distance_mm"])
     assert here["max_mm"] == forked["max_mm"] > 0
+
+
+def test_deviation_ignores_vertices_no_face_uses() -> None:
+    """A stray vertex is not surface: a scan point on it is as far from the mesh as the faces are."""
+    from printprep.analysis.deviation import point_mesh_distance
+    from printprep.mesh import Mesh
+
+    box = trimesh.creation.box(extents=(10, 10, 10))
+    stray = np.vstack([box.vertices, [[20.0, 0.0, 0.0]]])
+    mesh = Mesh(stray, np.asarray(box.faces), "box")
+    d = point_mesh_distance(mesh, np.array([[20.0, 0.0, 0.0], [5.0, 1.0, 1.0]]))
+    np.testing.assert_allclose(d, [15.0, 0.0], atol=1e-12)

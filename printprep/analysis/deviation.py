@@ -65,15 +65,16 @@ def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.n
 def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEIGHBOURS) -> np.ndarray:
     """(n,) distance from each point to the mesh surface (see the module docstring).
 
-    A point within ON_VERTEX x the diagonal of a vertex (a scan point the mesh passes
+    A point within ON_VERTEX x the diagonal of a face's vertex (a scan point the mesh passes
     through, most of them for a mesh printprep made) takes that distance: the true one is
     between 0 and it. Only the others are measured against triangles."""
     v, f = mesh.vertices, mesh.faces
     points = np.asarray(points, dtype=float)
-    k = min(neighbours, len(v))
+    used = np.unique(f) if len(f) else np.arange(len(v))  # a vertex no face uses is not on the surface
+    k = min(neighbours, len(used))
     # unbalanced trees build and query 2-3x faster on scan-like points
-    d_v, near_v = cKDTree(v, balanced_tree=False, compact_nodes=False).query(points, k=k)
-    d_v, near_v = d_v.reshape(len(points), -1), near_v.reshape(len(points), -1)
+    d_v, near_v = cKDTree(v[used], balanced_tree=False, compact_nodes=False).query(points, k=k)
+    d_v, near_v = d_v.reshape(len(points), -1), used[near_v.reshape(len(points), -1)]
     best = d_v[:, 0].copy()
     rest = np.nonzero(best > ON_VERTEX * mesh.diagonal)[0]
     if len(rest) == 0 or len(f) == 0:
