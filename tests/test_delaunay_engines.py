@@ -61,7 +61,7 @@ def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.Monke
 @pytest.mark.parametrize("cloud", ["kitten", "spot"])
 def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
     """The kitten comes out face for face the same; on Spot 4 of 36k faces lie differently
-    over a sliver, within the coordinates' perturbation (1e-10 of the extent)."""
+    over a sliver, within the coordinates' perturbation (delaunay.PERTURBATION)."""
     pts = read_cloud(EXAMPLE).points if cloud == "kitten" else surface_sample("c3d_spot.obj", 20_000)[0]
     a, b = _both(monkeypatch, pts, mesh_cloud)
     assert (a.delaunay, b.delaunay) == ("qhull", "tetgen")

@@ -11,7 +11,7 @@ from trimesh.proximity import closest_point
 from printprep.errors import InputError
 from printprep.mca import analyse, extract, mesh_cloud
 from printprep.mca import solid as S
-from printprep.mca.delaunay import _circumradii, facet_radius
+from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
 
 from conftest import CLOUDS, sphere_points, surface_sample
@@ -44,7 +44,9 @@ def test_paper_rule_is_the_faces_used_once() -> None:
     expected = {f for f, c in faces.items() if c == 1}
     got = {tuple(sorted(face)) for face in res.point_index[res.mesh.faces].tolist()}
     assert got == expected
-    np.testing.assert_allclose(res.mesh.vertices, pts[res.point_index], atol=1e-9)  # the input points
+    # the input points, as the triangulation saw them (moved by at most PERTURBATION of the half-extent)
+    moved = np.abs(res.mesh.vertices - pts[res.point_index]).max()
+    assert 0 < moved <= PERTURBATION * np.abs(pts - pts.mean(axis=0)).max()
     # every face outward: positive volume contribution overall
     assert res.mesh.volume == pytest.approx(float(an.tri.size[an.tri.radius <= res.alpha].sum()), rel=1e-9)
 
@@ -107,6 +109,26 @@ def test_no_fins_from_manifold_resolution(seed: int) -> None:
     assert d.max() < 0.02 * truth.scale  # measured 1.42% and 0.81% of the diagonal
     if seed == 11:
         assert p99 < 0.004  # 0.370%
+
+
+@pytest.mark.parametrize(("name", "n", "seed"), [("c3d_spot.obj", 20_000, 9), ("trimesh_20mm-xyz-cube.stl", 100_000, 1)])
+def test_no_fins_from_slivers_of_coplanar_samples(name: str, n: int, seed: int) -> None:
+    """Four samples of a plane make a sliver whose volume scales with the triangulation's perturbation.
+    At 1e-10 of the extent most were flat, and shedding them off the boundary left fins: Spot seed 9
+    a face 7.9 x alpha long, 5.0% of the diagonal off (99th percentile 0.64%); the cube at 100k points
+    faces 22 x alpha, 7.8% off (99th percentile 1.38%). See delaunay.PERTURBATION."""
+    import trimesh
+
+    pts, truth = surface_sample(name, n, seed=seed)
+    res = mesh_cloud(pts)
+    tri = res.mesh.vertices[res.mesh.faces]
+    longest = np.max([np.linalg.norm(tri[:, i] - tri[:, (i + 1) % 3], axis=1) for i in range(3)])
+    assert longest < 6 * res.alpha  # measured 4.2 x (Spot), 3.1 x (cube)
+    sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 10_000, seed=5)
+    _, d, _ = closest_point(truth, sample)
+    assert d.max() < 0.01 * truth.scale  # measured 0.75% and 0.64% of the diagonal
+    if name == "c3d_spot.obj":
+        assert np.percentile(d, 99) < 0.004 * truth.scale  # 0.306%
 
 
 def test_auto_spot_with_noise() -> None:

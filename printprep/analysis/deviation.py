@@ -21,7 +21,7 @@ __all__ = ["deviation", "point_mesh_distance", "point_triangle_distance"]
 
 MAX_POINTS = 20000
 NEIGHBOURS = 8
-ON_VERTEX = 1e-9  # x the diagonal: a point this close to a vertex is on the surface (see point_mesh_distance)
+ON_VERTEX = 1e-6  # x the diagonal: a point this close to a vertex is on the surface (the MCA's perturbation, see point_mesh_distance)
 
 
 def point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

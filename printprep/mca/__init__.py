@@ -342,7 +342,7 @@ def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[s
 
 
 def _perturbed(an: Analysis) -> np.ndarray:
-    """(n, 3) the points as the triangulation saw them (within 1e-10 of the cloud's extent):
+    """(n, 3) the points as the triangulation saw them (within 1e-6 of the cloud's half-extent, delaunay.PERTURBATION):
     the surface is then exactly the boundary of a valid triangulation, never self-intersecting."""
     tri = an.tri
     if tri.dim == 3:

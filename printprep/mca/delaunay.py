@@ -37,7 +37,7 @@ ENGINES = ("auto", "qhull", "tetgen")
 ENGINE_NAMES = {"qhull": "Qhull (scipy)", "tetgen": "TetGen (MeshPy)"}
 ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
-PERTURBATION = 1e-10  # x the cloud's half-extent, see ``triangulate``
+PERTURBATION = 1e-6  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
 
 
@@ -116,12 +116,17 @@ def triangulate(
         coords = ((points - centre) / scale) @ frame[1][:2].T
     dim = coords.shape[1]
     # Symbolic-perturbation stand-in: every coordinate moves by at most PERTURBATION of
-    # the cloud's half-extent (far below float32, 6e-8) before Qhull sees it. Exactly
+    # the cloud's half-extent (10 nm on a 20 mm part) before Qhull sees it. Exactly
     # coplanar and cospherical points (flat CAD faces, samples of one triangle, grids)
     # otherwise make Qhull merge facets, 50x slower on a sampled cube (73 s against
     # 1.5 s at 50k points); Qhull's own joggle (QJ) is as fast but hides its perturbed
     # points, so inverted tetrahedra in the true coordinates made crossing faces. Here
     # every later step uses the same perturbed coordinates: one valid triangulation.
+    # Why 1e-6 and not less: four samples of a plane make a sliver whose volume scales with
+    # the perturbation. At 1e-10 most were flat (FLAT_TOLERANCE) and shedding them off the
+    # boundary cascaded: the 20 mm cube at 100k points had faces 20 x alpha long, 7.5% of the
+    # diagonal off the part (99th percentile 1.38%); at 1e-8 the slivers were barely
+    # non-flat and worse (9.3% at 20k). From 1e-7 to 1e-5 the results agree; 1e-6 is mid-way.
     rng = np.random.default_rng(PERTURBATION_SEED)
     coords = coords + rng.uniform(-PERTURBATION, PERTURBATION, coords.shape)
 
