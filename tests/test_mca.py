@@ -9,7 +9,7 @@ import pytest
 from trimesh.proximity import closest_point
 
 from printprep.errors import InputError
-from printprep.mca import analyse, extract, mesh_cloud
+from printprep.mca import AUTO_LADDER, POCKET_DEPTH, POCKET_MOUTH, analyse, extract, mesh_cloud
 from printprep.mca import solid as S
 from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
@@ -89,6 +89,7 @@ def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
     assert res.rule == "auto" and res.solid_rule
     p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
     assert p99 < 0.004  # 99% of the surface within 0.4% of the diagonal
+    assert p99 < 0.002  # with pockets 0.147% (0.260% without)
 
 
 @pytest.mark.parametrize("seed", [3, 11])
@@ -131,6 +132,43 @@ def test_no_fins_from_slivers_of_coplanar_samples(name: str, n: int, seed: int) 
         assert np.percentile(d, 99) < 0.004 * truth.scale  # 0.306%
 
 
+def _plate_with_a_gap() -> tuple[np.ndarray, float]:
+    """A 30 x 30 x 1.5 mm plate sampled on its surface, with an unsampled disc (1.2 mm radius)
+    on top: the widest gap, so alpha must span it, and below alpha the carving leaks into the plate."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=(30, 30, 1.5))
+    pts, _ = trimesh.sample.sample_surface(box, 20_000, seed=1)
+    gap = (pts[:, 2] > 0.75 - 1e-9) & (np.linalg.norm(pts[:, :2] - [5.0, 3.0], axis=1) < 1.2)
+    return pts[~gap], float(box.volume)
+
+
+def test_pockets_open_grooves_but_never_a_thin_part() -> None:
+    """Pockets carve the cube's engraved letters, and not the inside of a thin plate that a
+    smaller alpha reaches through a sampling gap: that leak is shallow (the plate is thin) but
+    holds far more than its mouth lets in."""
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    an = analyse(pts)
+    res = extract(an)
+    assert res.stats["simplices_in_pockets"] > 1000  # measured 15k
+    rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
+    pocket = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
+    grooves = float(an.tri.size[pocket].sum())
+    assert 0.001 * truth.volume < grooves < 0.01 * truth.volume  # the letters: 0.3% of the cube (measured)
+
+    pts, volume = _plate_with_a_gap()
+    an = analyse(pts)
+    res = extract(an)
+    rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
+    solid = float(an.tri.size[S.carve(an.dual, res.alpha)].sum())
+    leak = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=1e9)
+    assert an.tri.size[leak].sum() > 0.9 * solid  # without the mouth rule the plate is dug out
+    kept = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
+    assert an.tri.size[kept].sum() < 0.01 * solid
+    assert res.mesh.volume == pytest.approx(volume, rel=0.03)  # the plate's sharp rims are rounded off
+    assert validate(res.mesh).printable
+
+
 def test_auto_spot_with_noise() -> None:
     pts, truth = surface_sample("c3d_spot.obj", 20_000, noise=0.0002)
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
@@ -141,14 +179,23 @@ def test_auto_cube_volume() -> None:
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: a global alpha bridges the cube's 0.5 mm deep engraved letters at 20k points (p99 0.91% of the diagonal)")
+@pytest.mark.xfail(strict=True, reason="known gap: at 20k points the cube's 0.5 mm deep engraved letters are 3 point spacings deep; "
+                   "pockets open them, but their inner corners stay rounded (p99 0.59% of the diagonal)")
 def test_auto_cube_surface_follows_engraving() -> None:
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
     assert p99 < 0.004
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 9 of 20k points in concave creases lie up to 0.75% of the diagonal inside the solid")
+def test_auto_cube_surface_follows_engraving_at_50k() -> None:
+    """Pockets open the engraved letters (before them, 99th percentile 0.58% at 50k points)."""
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 50_000)
+    res = mesh_cloud(pts)
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.002)  # +0.07% (was +0.22%)
+    assert p99 < 0.004  # 0.369%
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k points in a concave crease lies 0.71% of the diagonal inside the solid")
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
     pts, truth = spot_20k
     _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)

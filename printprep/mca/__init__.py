@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +20,7 @@ from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
 from printprep.mca import solid as S
 from printprep.mca.alpha import (
+    AUTO_LADDER,
     Spectrum,
     auto_alpha,
     critical_all_points,
@@ -41,6 +43,9 @@ BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large hol
 # exceeds this many spacings (chosen on Spot and the 20 mm cube: deeper or looser settings uncover more
 # points but roughen the surface past the 0.4%-of-diagonal bar)
 UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 1.0, 0.5, 1.5
+# Pockets (solid.pockets, auto alpha only): carved at each rung of the auto ladder below alpha, a piece
+# within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area
+POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 
 Progress = Callable[[str], None]
 
@@ -245,7 +250,12 @@ def extract(
 
     t = time.perf_counter()
     say("choosing alpha")
-    value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
+    with ThreadPoolExecutor(1) as pool:
+        # what the solid's steps need whatever alpha is, built on the other core meanwhile
+        # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
+        ahead = pool.submit(lambda: (S.sample_gap(tri), S.VertexStar(tri))) if solid_rule and rule == "auto" and tri.dim == 3 else None
+        value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
+        gap, star = ahead.result() if ahead is not None else (None, None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -253,7 +263,12 @@ def extract(
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
-        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True)
+        if rule_name == "auto" and tri.dim == 3:  # a planar cloud samples an area, not a boundary: no pockets
+            rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < value]
+            pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
+            mask &= ~pocket
+            stats["simplices_in_pockets"] = int(pocket.sum())
+        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
         mask, uncovered = S.uncover(
             tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
         )
@@ -291,7 +306,7 @@ def extract(
             f"alpha {value:g} keeps no {'tetrahedra' if tri.dim == 3 else 'triangles'}; choose a larger alpha in {spec.describe()}"
         )
     on_surface = np.zeros(len(points), bool)
-    on_surface[np.unique(facets)] = True
+    on_surface[facets.ravel()] = True
     touched = np.zeros(len(points), bool)
     touched[tri.simplices[mask].ravel()] = True
     stats.update(
@@ -353,6 +368,9 @@ def _perturbed(an: Analysis) -> np.ndarray:
 
 def _compact(vertices: np.ndarray, faces: np.ndarray, name: str) -> tuple[Mesh, np.ndarray]:
     """The mesh of the used vertices, and for each the index of the input vertex it came from."""
-    used, inverse = np.unique(faces.ravel(), return_inverse=True)
-    faces = inverse.reshape(-1, 3) if faces.size else np.zeros((0, 3), np.int64)
+    on = np.zeros(len(vertices), bool)
+    on[faces.ravel()] = True
+    used = np.nonzero(on)[0]
+    number = np.cumsum(on) - 1  # the same as np.unique(return_inverse), without sorting the faces
+    faces = number[faces] if faces.size else np.zeros((0, 3), np.int64)
     return Mesh(vertices[used], faces, name), used

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
-from printprep.mca.delaunay import FACET_OTHERS, Triangulation, facet_radius
+from printprep.mca.delaunay import FACET_OTHERS, Triangulation, _by_chunks, facet_radius
 
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
 # What a flip costs: a simplex's volume, but at least SLIVER_SHARE of the regular simplex's on its
@@ -34,7 +34,7 @@ LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
 REGULAR = {2: 4 / np.sqrt(3), 3: 6 * np.sqrt(2)}  # edge^dim / size of the regular triangle, tetrahedron
 SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
-__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "uncover", "drop_small_regions"]
+__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar", "uncover", "drop_small_regions"]
 
 
 @dataclass
@@ -228,8 +228,8 @@ def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     return np.nonzero(fans > 1)[0]
 
 
-class _VertexStar:
-    """Simplices around each vertex (a CSR built once), for local updates."""
+class VertexStar:
+    """Simplices around each vertex (a CSR built once), for local updates (``make_manifold``)."""
 
     def __init__(self, tri: Triangulation) -> None:
         flat = tri.simplices.ravel()
@@ -247,7 +247,7 @@ class _VertexStar:
         return np.unique(self.order[idx])
 
 
-def _incidence(tri: Triangulation, elements: np.ndarray, star: _VertexStar) -> tuple[np.ndarray, np.ndarray]:
+def _incidence(tri: Triangulation, elements: np.ndarray, star: VertexStar) -> tuple[np.ndarray, np.ndarray]:
     """(simplex, element) pairs: simplices holding each singular vertex or edge."""
     s = tri.simplices
     ends = np.unique(elements.ravel())
@@ -266,7 +266,7 @@ def _incidence(tri: Triangulation, elements: np.ndarray, star: _VertexStar) -> t
 
 
 def _flip_around(
-    tri: Triangulation, solid: np.ndarray, elements: np.ndarray, *, mode: str, flipped: np.ndarray, star: _VertexStar, fill_limit: float = np.inf,
+    tri: Triangulation, solid: np.ndarray, elements: np.ndarray, *, mode: str, flipped: np.ndarray, star: VertexStar, fill_limit: float = np.inf,
     late_filled: np.ndarray | None = None, large_edge: float = np.inf,
 ) -> np.ndarray:
     """Leave one solid and one empty run of simplices around each singular element.
@@ -392,7 +392,7 @@ def _shed_flat(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = 
 
 
 def _singular(
-    tri: Triangulation, solid: np.ndarray, star: _VertexStar, near: np.ndarray | None
+    tri: Triangulation, solid: np.ndarray, star: VertexStar, near: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(singular edges (k, 2) if any, else singular vertices (k,); vertices to look at later),
     near the given vertices (None: the whole surface). While edges are being fixed, the vertex
@@ -412,7 +412,8 @@ def _singular(
 
 
 def make_manifold(
-    tri: Triangulation, dual: Dual, solid: np.ndarray, *, alpha: float = np.inf, max_rounds: int = 1000, carved: bool = False
+    tri: Triangulation, dual: Dual, solid: np.ndarray, *, alpha: float = np.inf, max_rounds: int = 1000, carved: bool = False,
+    star: VertexStar | None = None,
 ) -> tuple[np.ndarray, int]:
     """Flip simplices until the boundary is a closed 2-manifold; returns (solid, simplices flipped).
 
@@ -428,10 +429,11 @@ def make_manifold(
     only at vertices on a singular edge, and those are looked at again too. (A last look
     at the whole surface, kept until this was measured, found nothing on 14 clouds.)
     ``carved``: the solid came from ``carve``, which leaves no voids, so the first void
-    filling is skipped (the result is the same).
+    filling is skipped (the result is the same). ``star``: the triangulation's VertexStar, if
+    already built.
     """
     start = solid
-    star = _VertexStar(tri)
+    star = VertexStar(tri) if star is None else star
     rounds = 0
     flipped = np.zeros(tri.n_simplices, bool)
     late_filled = np.zeros(tri.n_simplices, bool)
@@ -471,6 +473,122 @@ def make_manifold(
     return solid, int((solid != start).sum())
 
 
+# -- pockets: grooves a smaller alpha carves ------------------------------------
+def pockets(
+    tri: Triangulation, dual: Dual, alpha: float, smaller: list[float], *, depth: float, mouth: float, gap: np.ndarray | None = None
+) -> np.ndarray:
+    """(n,) the solid simplices at ``alpha`` that a smaller alpha carves as pockets open to the outside.
+
+    One alpha must span the widest gap in the sampling, and so it bridges every groove and
+    crease narrower than itself. At a smaller alpha a' the carving leaks through those gaps
+    into the interior, but it also opens the grooves. Carved at a', the simplices of the
+    solid at alpha fall into connected pieces (through facets wider than a'). A piece is a
+    pocket, and carved, when it is shallow and open: every simplex lies within ``depth`` x a'
+    of a sample (the nearest of its own vertices to its centroid), and its volume is at most
+    ``mouth`` x a' x the area of the facets through which it opens to the outside. A leak
+    into the interior is deep, or, inside a thin part, holds far more than its small mouth.
+    Pockets open to the outside, so carving them leaves no void. Returns the union over the
+    given alphas. ``gap``: ``sample_gap(tri)``, if already computed.
+    """
+    esc = dual.escape
+    out = np.zeros(dual.n, bool)
+    smaller = sorted(a for a in smaller if a < alpha)
+    if not smaller:
+        return out
+    cand = np.nonzero((esc <= alpha) & (esc > smaller[0]))[0]  # carved at the smallest alpha tried
+    if len(cand) == 0:
+        return out
+    near = sample_gap(tri, cand) if gap is None else gap[cand]
+    local = np.full(dual.n, -1)
+    local[cand] = np.arange(len(cand))
+    la, lb = local[dual.pair_a], local[dual.pair_b]
+    narrowest = smaller[0]
+    wide = dual.pair_r > narrowest  # no other facet is passed at any alpha tried
+    both = wide & (la >= 0) & (lb >= 0)
+    pa, pb, pr = la[both], lb[both], dual.pair_r[both]
+    # the facets through which candidates open to the outside at alpha: (candidate, radius, simplex,
+    # facet); their areas are computed only for the pieces that may be pockets
+    opens: list[tuple[np.ndarray, ...]] = []
+    for here, there, t in ((la, dual.pair_b, dual.pair_a), (lb, dual.pair_a, dual.pair_b)):
+        m = wide & (here >= 0) & (esc[there] > alpha)
+        opens.append((here[m], dual.pair_r[m], t[m], -1 - there[m]))  # facet to be found: -1 - neighbour
+    on_hull = np.unique(dual.hull_t[local[dual.hull_t] >= 0])
+    t_h, j_h = np.nonzero(tri.neighbors[on_hull] < 0)
+    r_h = facet_radius(tri.coords, tri.simplices[on_hull[t_h][:, None], FACET_OTHERS[tri.dim][j_h]]) * tri.scale
+    opens.append((local[on_hull[t_h]], r_h, on_hull[t_h], j_h))
+    t_o, r_o, g_o, j_o = (np.concatenate(column) for column in zip(*opens, strict=True))
+    a_o = np.full(len(t_o), np.nan)
+    size, esc_c = tri.size[cand], esc[cand]
+    touch = np.full(len(cand), -np.inf)  # the widest facet to a simplex set aside
+    # From the largest alpha down: pieces only merge as alpha falls, so a piece too deep at one
+    # alpha is too deep at every smaller one. Its simplices are set aside, remembering only how
+    # wide a facet joins each other simplex to them, and the later passes see little more than
+    # the surface's layer.
+    for a in reversed(smaller):
+        live = esc_c > a
+        wide = pr > a
+        inner = wide & live[pa] & live[pb]
+        number = np.cumsum(live) - 1
+        k = int(live.sum())
+        graph = coo_matrix((np.ones(int(inner.sum()), np.int8), (number[pa[inner]], number[pb[inner]])), shape=(k, k)).tocsr()
+        count, piece = connected_components(graph, directed=False)
+        too_deep = np.zeros(count, bool)
+        too_deep[piece[(near[live] > depth * a) | (touch[live] > a)]] = True
+        volume = np.bincount(piece, weights=size[live], minlength=count)
+        label = np.full(len(cand), -1)
+        label[live] = piece
+        w = live[t_o] & (r_o > a)
+        w[w] = ~too_deep[label[t_o[w]]]
+        todo = w & np.isnan(a_o)
+        if todo.any():
+            j = j_o[todo]
+            lookup = j < 0
+            j[lookup] = np.argmax(tri.neighbors[g_o[todo][lookup]] == (-1 - j[lookup])[:, None], axis=1)
+            a_o[todo] = _facet_area(tri, g_o[todo], j)
+        opening = np.bincount(label[t_o[w]], weights=a_o[w], minlength=count)
+        pocket = ~too_deep & (volume <= mouth * a * opening)
+        out[cand[live][pocket[piece]]] = True
+        # set the deep pieces aside: the working set shrinks to the rest
+        deep = np.zeros(len(cand), bool)
+        deep[live] = too_deep[piece]
+        for u, v in ((pa, pb), (pb, pa)):
+            m = deep[u] & ~deep[v]
+            np.maximum.at(touch, v[m], pr[m])
+        rest = ~deep
+        renumber = np.cumsum(rest) - 1
+        keep = rest[pa] & rest[pb]
+        pa, pb, pr = renumber[pa[keep]], renumber[pb[keep]], pr[keep]
+        keep = rest[t_o]
+        t_o, r_o, g_o, j_o, a_o = renumber[t_o[keep]], r_o[keep], g_o[keep], j_o[keep], a_o[keep]
+        cand, near, size, esc_c, touch = cand[rest], near[rest], size[rest], esc_c[rest], touch[rest]
+    return out
+
+
+def sample_gap(tri: Triangulation, tets: np.ndarray | None = None) -> np.ndarray:
+    """Distance from each simplex's centroid to the nearest of its vertices, in cloud units: a bound
+    on how far the simplex reaches from the samples (``pockets``)."""
+    simplices = tri.simplices if tets is None else tri.simplices[tets]
+    return _by_chunks(_centroid_to_vertex, simplices, tri.coords) * tri.scale  # type: ignore[no-any-return]
+
+
+def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    corners = [coords[simplices[:, k]] for k in range(simplices.shape[1])]
+    centroid = sum(corners) / len(corners)
+    return np.sqrt(np.min([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners], axis=0))
+
+
+def _facet_area(tri: Triangulation, tets: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Area (length in 2D) of the facet opposite local vertex ``j`` of each simplex, in cloud units."""
+    return _facet_size(tri.coords[tri.simplices[tets[:, None], FACET_OTHERS[tri.dim][j]]]) * tri.scale ** (tri.dim - 1)
+
+
+def _facet_size(p: np.ndarray) -> np.ndarray:
+    """Area of triangles (f, 3, 3) or length of segments (f, 2, 2)."""
+    if p.shape[1] == 3:
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    return np.linalg.norm(p[:, 1] - p[:, 0], axis=1)
+
+
 # -- uncovering buried points ---------------------------------------------
 def uncover(
     tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000
@@ -491,7 +609,7 @@ def uncover(
     t_b, j_b = np.nonzero(solid[:, None] & _open_facets(tri, solid, np.arange(tri.n_simplices)))
     on_surface = np.zeros(len(tri.coords), bool)
     on_surface[s[t_b[:, None], FACET_OTHERS[tri.dim][j_b]].ravel()] = True
-    cand = np.unique(t_b)
+    cand = t_b[np.r_[True, t_b[1:] != t_b[:-1]]] if len(t_b) else t_b  # np.nonzero gives rows in order
     lo, hi = depth / tri.scale, max_height / tri.scale
     removed = 0
     for _ in range(max_rounds):
@@ -503,10 +621,7 @@ def uncover(
         ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]] & ~exposes_flat
         cand, j = cand[ok], j[ok]
         facet = tri.coords[s[cand[:, None], FACET_OTHERS[tri.dim][j]]]
-        if tri.dim == 3:
-            area = 0.5 * np.linalg.norm(np.cross(facet[:, 1] - facet[:, 0], facet[:, 2] - facet[:, 0]), axis=1)
-        else:
-            area = np.linalg.norm(facet[:, 1] - facet[:, 0], axis=1)
+        area = _facet_size(facet)
         height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
         deep = (height > lo) & (height <= hi)
         cand, height = cand[deep], height[deep]
