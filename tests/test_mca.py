@@ -9,7 +9,7 @@ import pytest
 from trimesh.proximity import closest_point
 
 from printprep.errors import InputError
-from printprep.mca import AUTO_LADDER, POCKET_DEPTH, POCKET_MOUTH, analyse, extract, mesh_cloud
+from printprep.mca import AUTO_LADDER, POCKET_DEPTH, POCKET_MOUTH, POCKET_MULTIPLE, analyse, extract, mesh_cloud
 from printprep.mca import solid as S
 from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
@@ -19,14 +19,14 @@ from conftest import CLOUDS, sphere_points, surface_sample
 
 def test_circumradius_of_known_simplices() -> None:
     tet = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], float)  # regular, circumradius sqrt(3)
-    radius, size, flat = _circumradii(tet, np.array([[0, 1, 2, 3]]))
+    radius, size, flat, _ = _circumradii(tet, np.array([[0, 1, 2, 3]]))
     assert radius[0] == pytest.approx(np.sqrt(3)) and size[0] == pytest.approx(8 / 3) and not flat[0]
     tri = np.array([[0, 0], [2, 0], [0, 2]], float)  # right triangle: half the hypotenuse
-    radius, _, _ = _circumradii(tri, np.array([[0, 1, 2]]))
+    radius, _, _, _ = _circumradii(tri, np.array([[0, 1, 2]]))
     assert radius[0] == pytest.approx(np.sqrt(2))
     assert facet_radius(np.array([[0, 0, 0], [2, 0, 0], [0, 2, 0]], float), np.array([[0, 1, 2]]))[0] == pytest.approx(np.sqrt(2))
     flat_tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
-    radius, _, flat = _circumradii(flat_tet, np.array([[0, 1, 2, 3]]))
+    radius, _, flat, _ = _circumradii(flat_tet, np.array([[0, 1, 2, 3]]))
     assert flat[0] and np.isinf(radius[0])
 
 
@@ -167,6 +167,20 @@ def test_pockets_open_grooves_but_never_a_thin_part() -> None:
     assert an.tri.size[kept].sum() < 0.01 * solid
     assert res.mesh.volume == pytest.approx(volume, rel=0.03)  # the plate's sharp rims are rounded off
     assert validate(res.mesh).printable
+
+
+def test_no_pockets_where_the_cloud_has_large_holes() -> None:
+    """The PCL bunny seals only at 12 point spacings (its base is unscanned): below that alpha the
+    carving reaches the inside through the base, and pockets would dig it out."""
+    from printprep.io import read_cloud
+
+    an = analyse(read_cloud(CLOUDS / "pcl_bunny.pcd").points)
+    res = extract(an)
+    assert res.alpha > POCKET_MULTIPLE * an.spacing and "simplices_in_pockets" not in res.stats
+    rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
+    dug = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
+    solid = an.tri.size[S.carve(an.dual, res.alpha)].sum()
+    assert an.tri.size[dug].sum() > 0.3 * solid
 
 
 def test_auto_spot_with_noise() -> None:

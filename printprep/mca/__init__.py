@@ -44,8 +44,11 @@ BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large hol
 # points but roughen the surface past the 0.4%-of-diagonal bar)
 UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 1.0, 0.5, 1.5
 # Pockets (solid.pockets, auto alpha only): carved at each rung of the auto ladder below alpha, a piece
-# within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area
-POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
+# within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area.
+# Only for clouds that sealed within POCKET_MULTIPLE spacings: one that needs a larger alpha has holes far
+# wider than its sampling (an unscanned base or side), and below that alpha the carving digs in through them
+# (the PCL bunny, sealed at 12 spacings, lost half its volume; the Stanford range scan 37%)
+POCKET_DEPTH, POCKET_MOUTH, POCKET_MULTIPLE = 1.5, 1.0, 6.0
 
 Progress = Callable[[str], None]
 
@@ -263,7 +266,7 @@ def extract(
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
-        if rule_name == "auto" and tri.dim == 3:  # a planar cloud samples an area, not a boundary: no pockets
+        if rule_name == "auto" and tri.dim == 3 and value <= POCKET_MULTIPLE * an.spacing:  # (a planar cloud samples an area)
             rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < value]
             pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
             mask &= ~pocket

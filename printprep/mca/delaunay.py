@@ -57,6 +57,8 @@ class Triangulation:
     radius : (t,) float64, circumradius in cloud units; inf for flat simplices
     size : (t,) float64, area or volume in cloud units
     flat : (t,) bool
+    positive : (t,) bool, the simplex's vertices in positive order (counter-clockwise in 2D); orients
+        boundary facets without geometry (``solid.boundary_facets``)
     spacing : float, median distance from a point to its nearest neighbour, cloud units
     """
 
@@ -70,6 +72,7 @@ class Triangulation:
     radius: np.ndarray
     size: np.ndarray
     flat: np.ndarray
+    positive: np.ndarray
     spacing: float
 
     @property
@@ -147,8 +150,8 @@ def triangulate(
             engine = "qhull"  # chosen automatically: Qhull may still manage (it tells otherwise)
             simplices, neighbors = _qhull(coords)
         spacing_n = spacing.result()
-    radius, size, flat = _circumradii(coords, simplices)
-    return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat,
+    radius, size, flat, positive = _circumradii(coords, simplices)
+    return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat, positive,
                          spacing_n * scale)
 
 
@@ -226,12 +229,12 @@ def _by_chunks(fn: Callable[..., Any], rows: np.ndarray, *args: Any) -> Any:
     return np.concatenate(parts)
 
 
-def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Circumradius, size and flatness of every simplex (normalised units)."""
+def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Circumradius, size, flatness and orientation (determinant > 0) of every simplex (normalised units)."""
     return _by_chunks(_circumradii_block, simplices, coords)  # type: ignore[no-any-return]
 
 
-def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     a = coords[simplices[:, 0]]
     edges = [coords[simplices[:, k]] - a for k in range(1, simplices.shape[1])]
     longest = np.max([np.einsum("ij,ij->i", e, e) for e in edges], axis=0) ** 0.5
@@ -255,7 +258,7 @@ def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.nd
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.linalg.norm(num, axis=1) / (2.0 * np.abs(det))
     radius[flat] = np.inf
-    return radius, size, flat
+    return radius, size, flat, det > 0
 
 
 def facet_radius(coords: np.ndarray, facets: np.ndarray) -> np.ndarray:

@@ -169,21 +169,17 @@ def _open_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray) -> np.
 def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
     """(f, dim) vertex indices of the facets between solid and non-solid, oriented outward.
 
-    With ``tets``, only the facets of those simplices.
+    With ``tets``, only the facets of those simplices. The orientation follows from the
+    simplex's: FACET_OTHERS[j] runs outward for even j in a positive simplex and for odd j in a
+    negative one (2D: the solid on the edge's left). Flat simplices, whose sign means nothing,
+    are never solid on the boundary (``make_manifold``); the paper's rule keeps none (radius inf).
     """
     tets = np.arange(tri.n_simplices) if tets is None else tets
     t_loc, j_idx = np.nonzero(solid[tets][:, None] & _open_facets(tri, solid, tets))
     t_idx = tets[t_loc]
     facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
-    apex = tri.coords[tri.simplices[t_idx, j_idx]]
-    p = tri.coords[facets]
-    if tri.dim == 3:
-        inward = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), apex - p[:, 0]) > 0
-        facets[inward] = facets[inward][:, [0, 2, 1]]
-    else:
-        e, q = p[:, 1] - p[:, 0], apex - p[:, 0]
-        inward = e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] < 0  # the solid must lie left of the edge
-        facets[inward] = facets[inward][:, ::-1]
+    inward = (j_idx % 2 == 1) == tri.positive[t_idx]
+    facets[inward] = facets[inward][:, ::-1]  # reversing a triangle or an edge flips it
     return facets
 
 
@@ -201,30 +197,39 @@ def singular_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
 
 
 def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """Vertices whose incident faces form more than one fan (edge-manifold input)."""
+    """Vertices whose incident faces form more than one fan (edge-manifold input).
+
+    Each corner steps to the next corner round its vertex, in the face across its outgoing
+    edge: a permutation whose cycles are the fans. Pointer jumping labels every corner with
+    its cycle's smallest corner, and a vertex has as many fans as corners that are their own
+    label. (Faces cut off at the edge of a partial surface end their fans' walks there; a
+    vertex whose faces are all present is counted exactly.)"""
     if len(faces) == 0:
         return np.zeros(0, np.int64)
     if faces.shape[1] == 2:  # 2D: a vertex on more than two boundary edges
         counts = np.bincount(faces.ravel(), minlength=n_vertices)
         return np.nonzero(counts > 2)[0]
     f = len(faces)
-    keys = _edge_keys(faces, np.roll(faces, -1, axis=1), n_vertices).ravel()
-    order = np.argsort(keys)  # which of an edge's half-edges comes first does not change the fans
+    corners = faces.ravel()
+    keys = _edge_keys(corners, np.roll(faces, -1, axis=1).ravel(), n_vertices)
+    order = np.argsort(keys)  # half-edge id = 3 * face + k, from corner k to corner k + 1
     ks = keys[order]
-    paired = ks[:-1] == ks[1:]
-    first, second = order[:-1][paired], order[1:][paired]  # half-edge id = 3 * face + k
-    fa, ka, fb = first // 3, first % 3, second // 3
-    a, b = faces[fa, ka], faces[fa, (ka + 1) % 3]
-    pos_a = np.argmax(faces[fb] == a[:, None], axis=1)
-    pos_b = np.argmax(faces[fb] == b[:, None], axis=1)
-    # corner id = 3 * face + position; corners at one vertex are linked across a shared edge
-    rows = np.concatenate([3 * fa + ka, 3 * fa + (ka + 1) % 3])
-    cols = np.concatenate([3 * fb + pos_a, 3 * fb + pos_b])
-    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(3 * f, 3 * f))
-    count, labels = connected_components(graph.tocsr(), directed=False)
-    fan_vertex = np.zeros(count, np.int64)  # a fan's corners all sit at one vertex
-    fan_vertex[labels] = faces.ravel()
-    fans = np.bincount(fan_vertex, minlength=n_vertices)
+    run_start = np.r_[True, ks[1:] != ks[:-1]]
+    place = np.arange(len(ks)) - np.maximum.accumulate(np.where(run_start, np.arange(len(ks)), 0))
+    pair = (place[:-1] % 2 == 0) & (ks[:-1] == ks[1:])  # an edge's half-edges matched two by two
+    twin = np.full(3 * f, -1)
+    twin[order[:-1][pair]], twin[order[1:][pair]] = order[1:][pair], order[:-1][pair]
+    me = np.arange(3 * f)
+    g, m = twin // 3, twin % 3
+    after = 3 * g + (m + 1) % 3  # the twin runs from the neighbour back to this corner's vertex
+    step = np.where(corners[after] == corners, after, 3 * g + m)  # (or, misoriented, the other way)
+    step = np.where(twin >= 0, step, me)  # a cut-off fan ends its walk
+    label = me.copy()
+    longest = int(np.bincount(corners).max())
+    for _ in range(max(1, int(np.ceil(np.log2(longest))) + 1)):
+        label = np.minimum(label, label[step])
+        step = step[step]
+    fans = np.bincount(corners[label == me], minlength=n_vertices)
     return np.nonzero(fans > 1)[0]
 
 
