@@ -161,18 +161,21 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
         if len(rows) >= 2:
             (a0, v0), (_, v1) = rows[-2], rows[-1]
             if v0 > 0 and v0 >= (1 - PLATEAU_TOLERANCE) * v1:  # regions only where the volume says plateau
-                r1 = _regions(tri, dual, solids[-1])
-                ladder[-1]["regions"] = r1
+                sealed = a0
                 if len(rows) >= 3 and rows[-3][1] < (1 - PLATEAU_TOLERANCE) * v1:  # the rung below leaked
                     # the same test, between the rungs: the smallest alpha within the tolerance of the
                     # next rung's volume, with its number of regions
                     sealed = _sealing_alpha(tri, dual, rows[-3], a0, (1 - PLATEAU_TOLERANCE) * v1)
-                    solid = carve(dual, sealed)
-                    if sealed < a0 and _regions(tri, dual, solid) == r1:
-                        ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[solid].sum()),
-                                       "regions": r1, "sealing": True})
-                        return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
-                r0 = _regions(tri, dual, solids[-2])
+                # one components pass, on the smallest of the solids; the larger ones grow from it
+                smallest = carve(dual, sealed) if sealed < a0 else solids[-2]
+                regions = _Regions(tri, dual, smallest)
+                r1 = regions.of(solids[-1])
+                ladder[-1]["regions"] = r1
+                if sealed < a0 and regions.count() == r1:
+                    ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[smallest].sum()),
+                                   "regions": r1, "sealing": True})
+                    return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
+                r0 = regions.of(solids[-2])
                 ladder[-2]["regions"] = r0
                 if r0 == r1:
                     return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
@@ -200,10 +203,34 @@ def _sealing_alpha(tri: Triangulation, dual: Dual, leaking_rung: tuple[float, fl
     return float(esc[order[at]]) if at < len(order) else sealed
 
 
-def _regions(tri: Triangulation, dual: Dual, solid: np.ndarray) -> int:
-    """Solid regions holding at least SIGNIFICANT_REGION of the solid's volume."""
-    count, labels = solid_components(dual, solid)
-    if count == 0:
-        return 0
-    vol = np.bincount(labels[solid], weights=tri.size[solid], minlength=count)
-    return int((vol >= SIGNIFICANT_REGION * vol.sum()).sum())
+class _Regions:
+    """The solid regions holding at least SIGNIFICANT_REGION of a solid's volume, and those of any
+    solid containing it without a components pass over the whole triangulation: the larger solid's regions are the smaller one's joined through the
+    simplices it adds (a graph of those simplices and one node per region)."""
+
+    def __init__(self, tri: Triangulation, dual: Dual, solid: np.ndarray) -> None:
+        self.tri, self.dual, self.solid = tri, dual, solid
+        self.n, self.labels = solid_components(dual, solid)
+        self.volumes = np.bincount(self.labels[solid], weights=tri.size[solid], minlength=self.n)
+
+    def count(self) -> int:
+        return _significant(self.volumes)
+
+    def of(self, larger: np.ndarray) -> int:
+        """Significant regions of ``larger``, a solid that contains this one."""
+        added = larger & ~self.solid
+        if not added.any():
+            return self.count()
+        node = self.labels.copy()  # a region's simplices are its node; each added simplex is a node of its own
+        node[added] = self.n + np.arange(int(added.sum()))
+        a, b = self.dual.pair_a, self.dual.pair_b
+        m = larger[a] & larger[b] & (added[a] | added[b])
+        k = self.n + int(added.sum())
+        graph = coo_matrix((np.ones(int(m.sum()), np.int8), (node[a[m]], node[b[m]])), shape=(k, k))
+        _, joined = connected_components(graph.tocsr(), directed=False)
+        weight = np.concatenate([self.volumes, self.tri.size[added]])
+        return _significant(np.bincount(joined, weights=weight))
+
+
+def _significant(volumes: np.ndarray) -> int:
+    return int((volumes >= SIGNIFICANT_REGION * volumes.sum()).sum()) if len(volumes) else 0
