@@ -51,7 +51,8 @@ class Spectrum:
 
     @property
     def median(self) -> float:
-        return float(np.median(self.radii))
+        n = len(self.radii)  # sorted already: np.median would partition it again (45 ms at 1.8M)
+        return float(self.radii[n // 2]) if n % 2 else float((self.radii[n // 2 - 1] + self.radii[n // 2]) / 2)
 
     def quantile(self, q: float) -> float:
         return float(np.quantile(self.radii, q))
