@@ -185,7 +185,18 @@ def test_no_pockets_where_the_cloud_has_large_holes() -> None:
 
 def test_auto_spot_with_noise() -> None:
     pts, truth = surface_sample("c3d_spot.obj", 20_000, noise=0.0002)
-    _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+    assert p99 < 0.004
+    assert worst < 0.005  # every input point (every second) within 0.5% of the diagonal: 0.28%
+
+
+def test_auto_spot_50k_every_point_near_surface() -> None:
+    """At 50k points every input point lies within 0.5% of the diagonal from the surface (worst of every
+    fifth point 0.35%); before pockets and the half-spacing uncover depth, 11 of the 50k did not."""
+    pts, truth = surface_sample("c3d_spot.obj", 50_000)
+    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
+    assert p99 < 0.002  # 0.086%
+    assert worst < 0.005
 
 
 def test_auto_cube_volume() -> None:
@@ -209,7 +220,7 @@ def test_auto_cube_surface_follows_engraving_at_50k() -> None:
     assert p99 < 0.004  # 0.369%
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k points in a concave crease lies 0.71% of the diagonal inside the solid")
+@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k points in a concave crease lies 0.60% of the diagonal inside the solid")
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
     pts, truth = spot_20k
     _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)

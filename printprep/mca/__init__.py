@@ -40,9 +40,10 @@ MIN_POINTS = 4
 BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large holes were bridged
 # Uncovering points buried under creases (solid.uncover): an apex deeper than this many point
 # spacings under a boundary facet, at most this share of alpha, under a simplex whose circumradius
-# exceeds this many spacings (chosen on Spot and the 20 mm cube: deeper or looser settings uncover more
-# points but roughen the surface past the 0.4%-of-diagonal bar)
-UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 1.0, 0.5, 1.5
+# exceeds this many spacings. Chosen on Spot (20k, seeds 1-14) and the 20 mm cube (20k, seeds 1-2), after
+# pockets: depth 0.5 instead of 1 brings points over 0.5% of the diagonal from 36 to 20 and from 257 to 93
+# (surface p99 the same); a height of 1 x alpha brings Spot to 14 but the cube's p99 from 0.59% to 0.88%
+UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 0.5, 1.5
 # Pockets (solid.pockets, auto alpha only): carved at each rung of the auto ladder below alpha, a piece
 # within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area.
 # Only for clouds that sealed within POCKET_MULTIPLE spacings: one that needs a larger alpha has holes far
@@ -272,9 +273,11 @@ def extract(
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
-        mask, uncovered = S.uncover(
-            tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
-        )
+        uncovered = 0
+        if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
+            mask, uncovered = S.uncover(
+                tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
+            )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold
         mask, dropped = S.drop_small_regions(dual, mask, tri.size, min_region)
