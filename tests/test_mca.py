@@ -9,7 +9,7 @@ import pytest
 from trimesh.proximity import closest_point
 
 from printprep.errors import InputError
-from printprep.mca import AUTO_LADDER, POCKET_DEPTH, POCKET_MOUTH, POCKET_MULTIPLE, analyse, extract, mesh_cloud
+from printprep.mca import AUTO_LADDER, DENSE_MULTIPLE, POCKET_DEPTH, POCKET_MOUTH, analyse, extract, mesh_cloud
 from printprep.mca import solid as S
 from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
@@ -176,7 +176,7 @@ def test_no_pockets_where_the_cloud_has_large_holes() -> None:
 
     an = analyse(read_cloud(CLOUDS / "pcl_bunny.pcd").points)
     res = extract(an)
-    assert res.alpha > POCKET_MULTIPLE * an.spacing and "simplices_in_pockets" not in res.stats
+    assert res.alpha > DENSE_MULTIPLE * an.spacing and "simplices_in_pockets" not in res.stats
     rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
     dug = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
     solid = an.tri.size[S.carve(an.dual, res.alpha)].sum()

@@ -38,18 +38,21 @@ PLANAR_TOLERANCE = 1e-4  # thickness / bounding-box diagonal below which a cloud
 REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
 MIN_POINTS = 4
 BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large holes were bridged
-# Uncovering points buried under creases (solid.uncover): an apex deeper than this many point
-# spacings under a boundary facet, at most this share of alpha, under a simplex whose circumradius
-# exceeds this many spacings. Chosen on Spot (20k, seeds 1-14) and the 20 mm cube (20k, seeds 1-2), after
-# pockets: depth 0.5 instead of 1 brings points over 0.5% of the diagonal from 36 to 20 and from 257 to 93
-# (surface p99 the same); a height of 1 x alpha brings Spot to 14 but the cube's p99 from 0.59% to 0.88%
-UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 0.5, 1.5
-# Pockets (solid.pockets, auto alpha only): carved at each rung of the auto ladder below alpha, a piece
-# within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area.
-# Only for clouds that sealed within POCKET_MULTIPLE spacings: one that needs a larger alpha has holes far
-# wider than its sampling (an unscanned base or side), and below that alpha the carving digs in through them
-# (the PCL bunny, sealed at 12 spacings, lost half its volume; the Stanford range scan 37%)
-POCKET_DEPTH, POCKET_MOUTH, POCKET_MULTIPLE = 1.5, 1.0, 6.0
+# A cloud that sealed within DENSE_MULTIPLE point spacings is sampled densely all round, and gets the two
+# refinements below alpha: pockets, and uncovering points half a spacing deep. One that needs a larger alpha
+# has holes far wider than its sampling (an unscanned base or side), and both would dig in through them:
+# with pockets the PCL bunny (sealed at 12 spacings) lost half its volume, the Stanford range scan 37%.
+DENSE_MULTIPLE = 6.0
+# Uncovering points buried under creases (solid.uncover): an apex deeper than UNCOVER_DEPTH point spacings
+# (UNCOVER_DEPTH_SPARSE for the other clouds) under a boundary facet, at most UNCOVER_HEIGHT x alpha, under a
+# simplex whose circumradius exceeds UNCOVER_RADIUS spacings. Chosen on Spot (20k, seeds 1-14) and the 20 mm
+# cube (20k, seeds 1-2), after pockets: depth 0.5 instead of 1 brings points over 0.5% of the diagonal from
+# 36 to 20 and from 257 to 93 (surface p99 the same); a height of 1 x alpha brings Spot to 14 but the cube's
+# p99 from 0.59% to 0.88%.
+UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 0.5, 1.5
+# Pockets (solid.pockets): carved at each rung of the auto ladder below alpha, a piece within POCKET_DEPTH x
+# that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area
+POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 
 Progress = Callable[[str], None]
 
@@ -267,7 +270,8 @@ def extract(
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
-        if rule_name == "auto" and tri.dim == 3 and value <= POCKET_MULTIPLE * an.spacing:  # (a planar cloud samples an area)
+        dense = rule_name == "auto" and tri.dim == 3 and value <= DENSE_MULTIPLE * an.spacing  # (a planar cloud samples an area)
+        if dense:
             rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < value]
             pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
             mask &= ~pocket
@@ -276,7 +280,8 @@ def extract(
         uncovered = 0
         if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
             mask, uncovered = S.uncover(
-                tri, mask, depth=UNCOVER_DEPTH * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * value
+                tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
+                max_height=UNCOVER_HEIGHT * value,
             )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold
