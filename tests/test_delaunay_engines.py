@@ -8,7 +8,6 @@ import sys
 import numpy as np
 import pytest
 
-from printprep.analysis.deviation import point_mesh_distance
 from printprep.errors import BackendError, InputError
 from printprep.io import read_cloud
 from printprep.mca import analyse, mesh_cloud
@@ -58,24 +57,21 @@ def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.Monke
     assert (nb < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
 
 
-@pytest.mark.parametrize("cloud", ["kitten", "spot"])
+@pytest.mark.parametrize("cloud", ["kitten", "spot", "cube"])
 def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
-    """The kitten comes out face for face the same; on Spot 4 of 36k faces lie differently
-    over a sliver, within the coordinates' perturbation (delaunay.PERTURBATION)."""
-    pts = read_cloud(EXAMPLE).points if cloud == "kitten" else surface_sample("c3d_spot.obj", 20_000)[0]
+    """Face for face the same. (With a perturbation of 1e-10 of the extent, four coplanar samples were
+    nearly cospherical and the two tiled them differently: 4 of 36k faces of Spot, over a sliver.)"""
+    if cloud == "kitten":
+        pts = read_cloud(EXAMPLE).points
+    else:
+        pts = surface_sample("c3d_spot.obj" if cloud == "spot" else "trimesh_20mm-xyz-cube.stl", 20_000)[0]
     a, b = _both(monkeypatch, pts, mesh_cloud)
     assert (a.delaunay, b.delaunay) == ("qhull", "tetgen")
     fa, fb = _canonical(a.mesh.faces), _canonical(b.mesh.faces)
     assert len(fa) == len(fb) and a.alpha == b.alpha
     np.testing.assert_array_equal(np.unique(fa), np.unique(fb))
     assert abs(a.mesh.volume - b.mesh.volume) <= 1e-9 * abs(a.mesh.volume)
-    only_a = np.array(sorted(set(map(tuple, fa)) - set(map(tuple, fb))), dtype=np.int64).reshape(-1, 3)
-    assert len(only_a) <= 1e-3 * len(fa)
-    if cloud == "kitten":
-        assert len(only_a) == 0
-    if len(only_a):
-        centres = a.mesh.vertices[only_a].mean(axis=1)
-        assert point_mesh_distance(b.mesh, centres).max() <= 1e-8 * a.mesh.diagonal
+    assert set(map(tuple, fa)) == set(map(tuple, fb))
 
 
 def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
