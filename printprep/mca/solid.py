@@ -9,9 +9,12 @@ Two ways to pick the solid simplices:
   alpha (a ball of radius alpha fits through). Every simplex the paper keeps stays
   solid, and the regions they enclose are filled.
 
-``make_manifold`` then flips simplices until the boundary is a 2-manifold (no
+For a densely sampled cloud, ``pockets`` then opens the grooves a smaller alpha
+reaches, ``make_manifold`` flips simplices until the boundary is a 2-manifold (no
 edge with more than two faces, no vertex whose faces form two fans) and fills
-enclosed voids, so the boundary is closed and manifold *by construction*.
+enclosed voids, so the boundary is closed and manifold *by construction*, and
+``uncover`` removes the boundary simplices that bridge over buried points (each
+removal keeps it so).
 Everything here works on whole arrays; no Python loop runs over simplices.
 """
 
