@@ -9,7 +9,7 @@ import pytest
 from trimesh.proximity import closest_point
 
 from printprep.errors import InputError
-from printprep.mca import AUTO_LADDER, DENSE_MULTIPLE, POCKET_DEPTH, POCKET_MOUTH, analyse, extract, mesh_cloud
+from printprep.mca import DENSE_MULTIPLE, POCKET_DEPTH, POCKET_MOUTH, POCKET_RUNGS, analyse, extract, mesh_cloud
 from printprep.mca import solid as S
 from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
@@ -151,7 +151,7 @@ def test_pockets_open_grooves_but_never_a_thin_part() -> None:
     an = analyse(pts)
     res = extract(an)
     assert res.stats["simplices_in_pockets"] > 1000  # measured 15k
-    rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
+    rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < res.alpha]
     pocket = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
     grooves = float(an.tri.size[pocket].sum())
     assert 0.001 * truth.volume < grooves < 0.01 * truth.volume  # the letters: 0.3% of the cube (measured)
@@ -159,7 +159,7 @@ def test_pockets_open_grooves_but_never_a_thin_part() -> None:
     pts, volume = _plate_with_a_gap()
     an = analyse(pts)
     res = extract(an)
-    rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < res.alpha]
+    rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < res.alpha]
     solid = float(an.tri.size[S.carve(an.dual, res.alpha)].sum())
     leak = S.pockets(an.tri, an.dual, res.alpha, rungs, depth=POCKET_DEPTH, mouth=1e9)
     assert an.tri.size[leak].sum() > 0.9 * solid  # without the mouth rule the plate is dug out
@@ -171,8 +171,10 @@ def test_pockets_open_grooves_but_never_a_thin_part() -> None:
 
 def test_no_pockets_where_the_cloud_has_large_holes() -> None:
     """The PCL bunny seals only at 12 point spacings (its base is unscanned): below that alpha the
-    carving reaches the inside through the base, and pockets would dig it out."""
+    carving reaches the inside through the base, and pockets carved at every rung of the auto ladder
+    up to alpha would dig half of it out."""
     from printprep.io import read_cloud
+    from printprep.mca.alpha import AUTO_LADDER
 
     an = analyse(read_cloud(CLOUDS / "pcl_bunny.pcd").points)
     res = extract(an)

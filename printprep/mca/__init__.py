@@ -20,7 +20,6 @@ from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
 from printprep.mca import solid as S
 from printprep.mca.alpha import (
-    AUTO_LADDER,
     Spectrum,
     auto_alpha,
     critical_all_points,
@@ -41,7 +40,8 @@ BRIDGING_MULTIPLE = 12.0  # auto alpha above this many point spacings: large hol
 # A cloud that sealed within DENSE_MULTIPLE point spacings is sampled densely all round, and gets the two
 # refinements below alpha: pockets, and uncovering points half a spacing deep. One that needs a larger alpha
 # has holes far wider than its sampling (an unscanned base or side), and both would dig in through them:
-# with pockets the PCL bunny (sealed at 12 spacings) lost half its volume, the Stanford range scan 37%.
+# pockets carved at every ladder rung up to alpha took half the volume of the PCL bunny (sealed at 12
+# spacings) and 37% of the Stanford range scan; the half-spacing depth took 16% off b9 and the milk carton.
 DENSE_MULTIPLE = 6.0
 # Uncovering points buried under creases (solid.uncover): an apex deeper than UNCOVER_DEPTH point spacings
 # (UNCOVER_DEPTH_SPARSE for the other clouds) under a boundary facet, at most UNCOVER_HEIGHT x alpha, under a
@@ -50,8 +50,13 @@ DENSE_MULTIPLE = 6.0
 # 36 to 20 and from 257 to 93 (surface p99 the same); a height of 1 x alpha brings Spot to 14 but the cube's
 # p99 from 0.59% to 0.88%.
 UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 0.5, 1.5
-# Pockets (solid.pockets): carved at each rung of the auto ladder below alpha, a piece within POCKET_DEPTH x
-# that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area
+# Pockets (solid.pockets): carved at each of POCKET_RUNGS (multiples of the point spacing) below alpha, a piece
+# within POCKET_DEPTH x that rung of the samples holding at most POCKET_MOUTH x the rung x its opening's area.
+# Measured on Spot (20k, seeds 1-14; points over 0.5% of the diagonal) and the cube (20k, seeds 1-2; surface
+# p99, points over): every other half-spacing rung only: 164 points, Spot p99 0.38%; the half spacings: 20,
+# cube 0.589%, 93; with 2.25 and 2.75 added (0.04 s at 270k): 14, 0.559%, 75; every quarter spacing: 14, 0.549%,
+# 67 (0.15 s); rungs under 2 spacings: no better. Depth 1 or mouth 0.5: worse; depth 2 or mouth 2: the same.
+POCKET_RUNGS = (2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5)
 POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 
 Progress = Callable[[str], None]
@@ -272,7 +277,7 @@ def extract(
         mask = S.carve(dual, value)
         dense = rule_name == "auto" and tri.dim == 3 and value <= DENSE_MULTIPLE * an.spacing  # (a planar cloud samples an area)
         if dense:
-            rungs = [m * an.spacing for m in AUTO_LADDER if m * an.spacing < value]
+            rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
             pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
