@@ -70,7 +70,11 @@ def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEI
     between 0 and it. Only the others are measured against triangles."""
     v, f = mesh.vertices, mesh.faces
     points = np.asarray(points, dtype=float)
-    used = np.unique(f) if len(f) else np.arange(len(v))  # a vertex no face uses is not on the surface
+    used = np.arange(len(v))
+    if len(f):  # a vertex no face uses is not on the surface
+        on = np.zeros(len(v), bool)
+        on[f.ravel()] = True
+        used = np.nonzero(on)[0]
     k = min(neighbours, len(used))
     # unbalanced trees build and query 2-3x faster on scan-like points
     d_v, near_v = cKDTree(v[used], balanced_tree=False, compact_nodes=False).query(points, k=k)

@@ -546,9 +546,7 @@ def pockets(
         wide = pr > a
         inner = wide & live[pa] & live[pb]
         number = np.cumsum(live) - 1
-        k = int(live.sum())
-        graph = coo_matrix((np.ones(int(inner.sum()), np.int8), (number[pa[inner]], number[pb[inner]])), shape=(k, k)).tocsr()
-        count, piece = connected_components(graph, directed=False)
+        count, piece = connected_components(_adjacency(number[pa[inner]], number[pb[inner]], int(live.sum())), directed=False)
         too_deep = np.zeros(count, bool)
         too_deep[piece[(near[live] > depth * a) | (touch[live] > a)]] = True
         volume = np.bincount(piece, weights=size[live], minlength=count)
