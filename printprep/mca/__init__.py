@@ -58,6 +58,9 @@ UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 
 # 67 (0.15 s); rungs under 2 spacings: no better. Depth 1 or mouth 0.5: worse; depth 2 or mouth 2: the same.
 POCKET_RUNGS = (2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5)
 POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
+# Creases (solid.creases), for the dense clouds after pockets: a simplex within CREASE_REACH point spacings of a
+# sample whose centroid lies more than CREASE_CLEARANCE spacings outside the tangent plane of its nearest sample.
+CREASE_CLEARANCE, CREASE_REACH = 0.1, 3.0
 
 Progress = Callable[[str], None]
 
@@ -276,17 +279,21 @@ def extract(
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
         dense = rule_name == "auto" and tri.dim == 3 and value <= DENSE_MULTIPLE * an.spacing  # (a planar cloud samples an area)
+        normals = None
         if dense:
             rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
             pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
+            normals = S.outward_normals(tri, mask)
+            mask, creased = S.creases(tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, gap=gap)
+            stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
         uncovered = 0
         if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
             mask, uncovered = S.uncover(
                 tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
-                max_height=UNCOVER_HEIGHT * value,
+                max_height=UNCOVER_HEIGHT * value, normals=normals if dense else None,
             )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold

@@ -39,6 +39,7 @@ ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
 PERTURBATION = 1e-6  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
+NORMAL_NEIGHBOURS = 16  # points in each tangent plane (Triangulation.normals)
 
 
 @dataclass
@@ -60,6 +61,9 @@ class Triangulation:
     positive : (t,) bool, the simplex's vertices in positive order (counter-clockwise in 2D); orients
         boundary facets without geometry (``solid.boundary_facets``)
     spacing : float, median distance from a point to its nearest neighbour, cloud units
+    normals : (n, 3) float64 or None, unit normal of the plane through each point's NORMAL_NEIGHBOURS
+        nearest points (principal components; unoriented); 3D only (``solid.outward_normals`` orients them)
+    near : (n, NORMAL_NEIGHBOURS) int32 or None, those neighbours, nearest first (the point itself)
     """
 
     dim: int
@@ -74,6 +78,8 @@ class Triangulation:
     flat: np.ndarray
     positive: np.ndarray
     spacing: float
+    normals: np.ndarray | None = None
+    near: np.ndarray | None = None
 
     @property
     def n_simplices(self) -> int:
@@ -90,11 +96,27 @@ def plane_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return centre, vt, thickness / diag if diag > 0 else 0.0
 
 
-def median_spacing(coords: np.ndarray) -> float:
+def median_spacing(coords: np.ndarray, tree: cKDTree | None = None) -> float:
     """Median distance from a point to its nearest neighbour."""
     sample = coords[:: max(1, len(coords) // 100_000)]
-    d, _ = cKDTree(coords).query(sample, k=2)
+    d, _ = (cKDTree(coords) if tree is None else tree).query(sample, k=2)
     return float(np.median(d[:, 1]))
+
+
+def point_normals(coords: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normals (n, 3), neighbours (n, k) int32): the direction of least spread of each
+    point's k nearest points (PCA), unoriented. Block by block, so the (n, k, 3) gather stays small."""
+    k = min(k, len(coords))
+    normals = np.empty_like(coords)
+    near = np.empty((len(coords), k), np.int32)
+    for i in range(0, len(coords), CHUNK):
+        _, nb = tree.query(coords[i : i + CHUNK], k=k)
+        q = coords[nb]
+        q -= q.mean(axis=1, keepdims=True)
+        _, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))
+        normals[i : i + CHUNK] = vectors[:, :, 0]
+        near[i : i + CHUNK] = nb
+    return normals, near
 
 
 def triangulate(
@@ -133,11 +155,15 @@ def triangulate(
     rng = np.random.default_rng(PERTURBATION_SEED)
     coords = coords + rng.uniform(-PERTURBATION, PERTURBATION, coords.shape)
 
-    def beside() -> float:
-        spacing = median_spacing(coords)
+    def beside() -> tuple[float, tuple[np.ndarray, np.ndarray] | None]:
+        tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
+        spacing = median_spacing(coords, tree)
+        # the points' tangent planes, for the solid's creases (solid.creases): 270k points, 2 s of the
+        # other core while Qhull runs 9 s on this one
+        normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 else None
         if meanwhile is not None:
             meanwhile()
-        return spacing
+        return spacing, normals
 
     engine = delaunay_engine() if dim == 3 else "qhull"
     with ThreadPoolExecutor(1) as pool:
@@ -149,10 +175,10 @@ def triangulate(
                 raise
             engine = "qhull"  # chosen automatically: Qhull may still manage (it tells otherwise)
             simplices, neighbors = _qhull(coords)
-        spacing_n = spacing.result()
+        spacing_n, normals = spacing.result()
     radius, size, flat, positive = _circumradii(coords, simplices)
     return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat, positive,
-                         spacing_n * scale)
+                         spacing_n * scale, *(normals or (None, None)))
 
 
 def delaunay_engine() -> str:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+from scipy.spatial import cKDTree
 
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, _by_chunks, facet_radius
 
@@ -37,7 +38,10 @@ LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
 REGULAR = {2: 4 / np.sqrt(3), 3: 6 * np.sqrt(2)}  # edge^dim / size of the regular triangle, tetrahedron
 SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
-__all__ = ["Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar", "uncover", "drop_small_regions"]
+__all__ = [
+    "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
+    "outward_normals", "creases", "uncover", "drop_small_regions",
+]
 
 
 @dataclass
@@ -604,9 +608,84 @@ def _facet_size(p: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[:, 1] - p[:, 0], axis=1)
 
 
+# -- creases: what lies outside the samples' tangent planes ------------------------
+def outward_normals(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (n, 3), valid (n,)): ``tri.normals`` turned to point out of the solid.
+
+    Each point's normal takes the side of the outward normals of the solid's boundary at its
+    neighbours (``tri.near``): a sum over 16 points, so a fold of the boundary at one of them
+    does not flip it (taking each on-surface point's own boundary normal flipped 122 of the
+    cube's 20k). Invalid: a point none of whose neighbours is on the boundary."""
+    assert tri.normals is not None and tri.near is not None
+    c = tri.coords
+    faces = boundary_facets(tri, solid)
+    fn = np.cross(c[faces[:, 1]] - c[faces[:, 0]], c[faces[:, 2]] - c[faces[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    vn = np.zeros_like(c)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    side = np.einsum("ij,ij->i", tri.normals, vn[tri.near].sum(axis=1))
+    return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], side != 0
+
+
+def creases(
+    tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
+    gap: np.ndarray | None = None,
+) -> tuple[np.ndarray, int]:
+    """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
+
+    An alpha ball cannot enter a concave crease (the floor of a groove meeting its wall, an
+    engraved letter's corner) further than its radius: the simplices there join samples of
+    both faces and are as small as the solid's own, so no alpha and no pocket tells them from
+    the solid. What does is the samples' tangent planes: a simplex whose centroid lies more
+    than ``clearance`` (cloud units) outside the tangent plane of the sample nearest to it
+    (``outward_normals``) is outside the surface. Removed from the boundary in, round by
+    round; only within ``reach`` of its nearest vertex (``sample_gap``), since far from the
+    samples a tangent plane says nothing (without it, tunnels 12% of the diagonal deep into
+    the 20 mm cube). Returns (solid, simplices removed); ``make_manifold`` runs after.
+    """
+    vectors, valid = normals
+    s = tri.simplices
+    solid = solid.copy()
+    tree = cKDTree(tri.coords, balanced_tree=False, compact_nodes=False)
+    lo = clearance / tri.scale
+    cand = np.nonzero(solid & _open_facets(tri, solid, np.arange(tri.n_simplices)).any(axis=1))[0]
+    removed = 0
+    while len(cand):
+        cand = cand[solid[cand] & ~tri.flat[cand]]
+        near = sample_gap(tri, cand) if gap is None else gap[cand]
+        cand = cand[near <= reach]
+        centroid = tri.coords[s[cand]].mean(axis=1)
+        _, nearest = tree.query(centroid)
+        outside = valid[nearest] & (np.einsum("ij,ij->i", centroid - tri.coords[nearest], vectors[nearest]) > lo)
+        go = cand[outside]
+        if len(go) == 0:
+            break
+        solid[go] = False
+        removed += len(go)
+        nxt = tri.neighbors[go].ravel()
+        cand = np.unique(nxt[nxt >= 0])
+    return solid, removed
+
+
+def _ray_hits(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(k,) whether each ray origin + t direction, t > 0, meets its triangle (k, 3, 3) (Moller-Trumbore)."""
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    h = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    inv = 1.0 / np.where(det != 0, det, np.inf)
+    o = origin - triangles[:, 0]
+    u = inv * np.einsum("ij,ij->i", o, h)
+    q = np.cross(o, e1)
+    v = inv * np.einsum("ij,ij->i", direction, q)
+    t = inv * np.einsum("ij,ij->i", e2, q)
+    return (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+
+
 # -- uncovering buried points ---------------------------------------------
 def uncover(
-    tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000
+    tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000,
+    normals: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int]:
     """Remove the boundary simplices that bridge over points lying under the surface.
 
@@ -617,7 +696,11 @@ def uncover(
     lies more than ``depth`` and at most ``max_height`` under the facet (cloud units):
     the facet becomes the tent through the apex, which keeps a closed 2-manifold closed
     and manifold. Removals in one round share no vertex, so they cannot interfere; the
-    deepest go first. No flat simplex is ever exposed. Returns (solid, simplices removed).
+    deepest go first. No flat simplex is ever exposed. With ``normals`` (``outward_normals``),
+    the apex must also lie under the facet along its own normal: a sample on a face next to
+    a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
+    edge deeper (the 20 mm cube at 20k points: half the removals, surface p99 0.41 -> 0.35%).
+    Returns (solid, simplices removed).
     """
     s, nb_all = tri.simplices, tri.neighbors
     solid = solid.copy()
@@ -640,6 +723,10 @@ def uncover(
         height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
         deep = (height > lo) & (height <= hi)
         cand, height = cand[deep], height[deep]
+        if normals is not None:
+            apex = s[cand, j[deep]]
+            under = normals[1][apex] & _ray_hits(tri.coords[apex], normals[0][apex], facet[deep])
+            cand, height = cand[under], height[under]
         if len(cand) == 0:
             break
         # an independent set: each vertex goes to its deepest candidate
