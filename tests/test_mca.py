@@ -206,12 +206,79 @@ def test_auto_cube_volume() -> None:
     _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: at 20k points the cube's 0.5 mm deep engraved letters are 3 point spacings deep; "
-                   "pockets open them, but their inner corners stay rounded (p99 0.59% of the diagonal)")
 def test_auto_cube_surface_follows_engraving() -> None:
+    """The cube's letters are engraved 0.5 mm deep, 3 point spacings at 20k points. Pockets open them
+    and creases their inner corners: 99th percentile 0.59% of the diagonal with pockets alone, 0.33% now."""
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
     assert p99 < 0.004
+
+
+def _pocketed(an, alpha: float) -> np.ndarray:
+    """The dense clouds' solid before creases: carved at alpha, less the pockets."""
+    rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < alpha]
+    return S.carve(an.dual, alpha) & ~S.pockets(an.tri, an.dual, alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH)
+
+
+def test_outward_normals_point_out_of_the_part() -> None:
+    """Each sample's tangent plane turned outward by the solid's boundary at its 16 neighbours: on the
+    cube at 20k points none points inward (taking each point's own boundary normal flipped 122)."""
+    import trimesh
+
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    an = analyse(pts)
+    normals, valid = S.outward_normals(an.tri, _pocketed(an, extract(an).alpha))
+    _, _, face = trimesh.proximity.closest_point(truth, pts)
+    agree = np.einsum("ij,ij->i", truth.face_normals[face], normals)
+    assert valid.mean() > 0.999
+    assert (agree[valid] < -0.5).sum() == 0  # measured 0; 12 slightly below 0, at the letters' corners
+    assert np.median(agree[valid]) > 0.99
+
+
+def test_creases_carve_what_lies_outside_the_part() -> None:
+    """Creases carve the inner corners of the cube's letters, which no alpha ball reaches: what they
+    remove lies outside the true part (90% of the volume), and the buried points come out (points
+    farther than 0.5% of the diagonal from the surface: 42 with pockets alone, 3 now). Uncover's
+    normal test keeps it off the convex edges: without it, 95% of its removals cut into the part."""
+    import trimesh
+
+    from printprep.analysis.deviation import point_mesh_distance
+    from printprep.mca import CREASE_CLEARANCE, CREASE_REACH, UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS
+
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    an = analyse(pts)
+    res = extract(an)
+    tri, sp = an.tri, an.spacing
+    before = _pocketed(an, res.alpha)
+    normals = S.outward_normals(tri, before)
+    after, removed = S.creases(tri, before, normals, clearance=CREASE_CLEARANCE * sp, reach=CREASE_REACH * sp)
+    assert removed == res.stats["simplices_in_creases"] > 1000  # measured 3794
+    gone = np.nonzero(before & ~after)[0]
+    centroid = an.points[tri.simplices[gone]].mean(axis=1)
+    outside = trimesh.proximity.signed_distance(truth, centroid) < 0
+    assert tri.size[gone[outside]].sum() > 0.8 * tri.size[gone].sum()
+    far = point_mesh_distance(res.mesh, pts) > 0.005 * truth.scale
+    assert far.sum() <= 10  # measured 3 (see test_auto_cube_every_point_near_surface)
+
+    manifold, _ = S.make_manifold(tri, an.dual, after, alpha=res.alpha, carved=True)
+    options = dict(depth=UNCOVER_DEPTH * sp, min_radius=UNCOVER_RADIUS * sp, max_height=UNCOVER_HEIGHT * res.alpha)
+    for guard in (None, normals):
+        uncovered, count = S.uncover(tri, manifold, normals=guard, **options)
+        gone = np.nonzero(manifold & ~uncovered)[0]
+        inside = trimesh.proximity.signed_distance(truth, an.points[tri.simplices[gone]].mean(axis=1)) > 0.02
+        if guard is None:
+            assert count > 50 and inside.mean() > 0.5  # measured 174, 95% inside
+        else:
+            assert inside.sum() <= 0.1 * max(count, 10)  # measured 2 removals, none inside
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: 3 of 20k samples at the letters' corners and the cube's edges lie 0.55-0.71% "
+                   "of the diagonal from the surface")
+def test_auto_cube_every_point_near_surface() -> None:
+    from printprep.analysis.deviation import point_mesh_distance
+
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
 
 
 def test_auto_cube_surface_follows_engraving_at_50k() -> None:
@@ -222,11 +289,15 @@ def test_auto_cube_surface_follows_engraving_at_50k() -> None:
     assert p99 < 0.004  # 0.369%
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k points in a concave crease lies 0.60% of the diagonal inside the solid")
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
+    """Every one of the 20k points within 0.5% of the diagonal from the surface (measured 0.14%; with
+    pockets alone 1 point at 0.60%: creases uncovered it)."""
+    from printprep.analysis.deviation import point_mesh_distance
+
     pts, truth = spot_20k
-    _, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-    assert worst < 0.005
+    res = mesh_cloud(pts)
+    _check_solid(res, truth, pts, volume_rel=0.01)
+    assert point_mesh_distance(res.mesh, pts).max() < 0.005 * truth.scale
 
 
 def test_open_scan_is_explained() -> None:

@@ -51,7 +51,7 @@ class Triangulation:
     dim : 2 or 3
     engine : "qhull" or "tetgen", the program that triangulated
     coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates the triangulation was made of
-    centre : (3,) float64, and ``points()`` gives the perturbed points in cloud units
+    centre : (3,) float64, the cloud's centre: in 3D the perturbed points are coords x scale + centre
     scale : float, cloud units per normalised unit
     simplices : (t, dim + 1) int64
     neighbors : (t, dim + 1) int64, -1 across the convex hull
