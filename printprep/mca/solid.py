@@ -40,7 +40,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "outward_normals", "creases", "uncover", "drop_small_regions",
+    "outward_normals", "nearest_samples", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -617,20 +617,27 @@ def outward_normals(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, 
     does not flip it (taking each on-surface point's own boundary normal flipped 122 of the
     cube's 20k). Invalid: a point none of whose neighbours is on the boundary."""
     assert tri.normals is not None and tri.near is not None
-    c = tri.coords
+    c, n = tri.coords, len(tri.coords)
     faces = boundary_facets(tri, solid)
     fn = np.cross(c[faces[:, 1]] - c[faces[:, 0]], c[faces[:, 2]] - c[faces[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    vn = np.zeros_like(c)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
-    side = np.einsum("ij,ij->i", tri.normals, vn[tri.near].sum(axis=1))
+    corners = faces.ravel()
+    vn = np.column_stack([np.bincount(corners, weights=np.repeat(fn[:, d], 3), minlength=n) for d in range(3)])
+    k = tri.near.shape[1]
+    around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n))  # rows: the neighbours
+    side = np.einsum("ij,ij->i", tri.normals, around @ vn)
     return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], side != 0
+
+
+def nearest_samples(tri: Triangulation, tets: np.ndarray) -> np.ndarray:
+    """(len(tets),) the point nearest to each simplex's centroid."""
+    tree = cKDTree(tri.coords, balanced_tree=False, compact_nodes=False)
+    return tree.query(tri.coords[tri.simplices[tets]].mean(axis=1))[1]  # type: ignore[no-any-return]
 
 
 def creases(
     tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
-    gap: np.ndarray | None = None,
+    gap: np.ndarray | None = None, nearest: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
 
@@ -643,11 +650,12 @@ def creases(
     round; only within ``reach`` of its nearest vertex (``sample_gap``), since far from the
     samples a tangent plane says nothing (without it, tunnels 12% of the diagonal deep into
     the 20 mm cube). Returns (solid, simplices removed); ``make_manifold`` runs after.
+    ``gap``: ``sample_gap(tri)``; ``nearest``: (n_simplices,) ``nearest_samples`` of every simplex
+    within reach (others -1), if already computed.
     """
     vectors, valid = normals
     s = tri.simplices
     solid = solid.copy()
-    tree = cKDTree(tri.coords, balanced_tree=False, compact_nodes=False)
     lo = clearance / tri.scale
     cand = np.nonzero(solid & _open_facets(tri, solid, np.arange(tri.n_simplices)).any(axis=1))[0]
     removed = 0
@@ -656,8 +664,8 @@ def creases(
         near = sample_gap(tri, cand) if gap is None else gap[cand]
         cand = cand[near <= reach]
         centroid = tri.coords[s[cand]].mean(axis=1)
-        _, nearest = tree.query(centroid)
-        outside = valid[nearest] & (np.einsum("ij,ij->i", centroid - tri.coords[nearest], vectors[nearest]) > lo)
+        q = nearest_samples(tri, cand) if nearest is None else nearest[cand]
+        outside = valid[q] & (np.einsum("ij,ij->i", centroid - tri.coords[q], vectors[q]) > lo)
         go = cand[outside]
         if len(go) == 0:
             break
