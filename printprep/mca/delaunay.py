@@ -11,6 +11,7 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -84,6 +85,11 @@ class Triangulation:
     @property
     def n_simplices(self) -> int:
         return len(self.simplices)
+
+    @cached_property
+    def across(self) -> np.ndarray:
+        """(t, dim + 1) ``neighbors`` with the hull's -1 as t: index a mask with a False appended."""
+        return np.where(self.neighbors >= 0, self.neighbors, len(self.neighbors)).astype(np.int32 if len(self.neighbors) < 2**31 - 1 else np.int64)
 
 
 def plane_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -178,8 +178,14 @@ def drop_small_regions(dual: Dual, solid: np.ndarray, size: np.ndarray, min_size
 
 def _open_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray) -> np.ndarray:
     """(len(tets), dim+1) which facets of each simplex face a non-solid simplex or the hull."""
-    nb = tri.neighbors[tets]
-    return ~np.where(nb >= 0, solid[np.maximum(nb, 0)], False)
+    return ~np.append(solid, False)[tri.across[tets]]
+
+
+def _boundary_simplices(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(simplex, local facet) of every facet between the solid and the rest, simplex by simplex."""
+    inside = np.nonzero(solid)[0]
+    t_loc, j = np.nonzero(_open_facets(tri, solid, inside))
+    return inside[t_loc], j
 
 
 def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
@@ -190,9 +196,11 @@ def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | No
     negative one (2D: the solid on the edge's left). Flat simplices, whose sign means nothing,
     are never solid on the boundary (``make_manifold``); the paper's rule keeps none (radius inf).
     """
-    tets = np.arange(tri.n_simplices) if tets is None else tets
-    t_loc, j_idx = np.nonzero(solid[tets][:, None] & _open_facets(tri, solid, tets))
-    t_idx = tets[t_loc]
+    if tets is None:
+        t_idx, j_idx = _boundary_simplices(tri, solid)
+    else:
+        t_loc, j_idx = np.nonzero(solid[tets][:, None] & _open_facets(tri, solid, tets))
+        t_idx = tets[t_loc]
     facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
     inward = (j_idx % 2 == 1) == tri.positive[t_idx]
     facets[inward] = facets[inward][:, ::-1]  # reversing a triangle or an edge flips it
@@ -657,7 +665,7 @@ def creases(
     s = tri.simplices
     solid = solid.copy()
     lo = clearance / tri.scale
-    cand = np.nonzero(solid & _open_facets(tri, solid, np.arange(tri.n_simplices)).any(axis=1))[0]
+    cand = np.unique(_boundary_simplices(tri, solid)[0])
     removed = 0
     while len(cand):
         cand = cand[solid[cand] & ~tri.flat[cand]]
@@ -712,7 +720,7 @@ def uncover(
     """
     s, nb_all = tri.simplices, tri.neighbors
     solid = solid.copy()
-    t_b, j_b = np.nonzero(solid[:, None] & _open_facets(tri, solid, np.arange(tri.n_simplices)))
+    t_b, j_b = _boundary_simplices(tri, solid)
     on_surface = np.zeros(len(tri.coords), bool)
     on_surface[s[t_b[:, None], FACET_OTHERS[tri.dim][j_b]].ravel()] = True
     cand = t_b[np.r_[True, t_b[1:] != t_b[:-1]]] if len(t_b) else t_b  # np.nonzero gives rows in order
