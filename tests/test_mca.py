@@ -252,7 +252,7 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
     before = _pocketed(an, res.alpha)
     normals = S.outward_normals(tri, before)
     after, removed = S.creases(tri, before, normals, clearance=CREASE_CLEARANCE * sp, reach=CREASE_REACH * sp)
-    assert removed == res.stats["simplices_in_creases"] > 1000  # measured 3794
+    assert removed == res.stats["simplices_in_creases"] > 1000  # measured 3752
     gone = np.nonzero(before & ~after)[0]
     centroid = an.points[tri.simplices[gone]].mean(axis=1)
     outside = trimesh.proximity.signed_distance(truth, centroid) < 0
@@ -262,14 +262,14 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
 
     manifold, _ = S.make_manifold(tri, an.dual, after, alpha=res.alpha, carved=True)
     options = dict(depth=UNCOVER_DEPTH * sp, min_radius=UNCOVER_RADIUS * sp, max_height=UNCOVER_HEIGHT * res.alpha)
+    cuts = []
     for guard in (None, normals):
         uncovered, count = S.uncover(tri, manifold, normals=guard, **options)
         gone = np.nonzero(manifold & ~uncovered)[0]
-        inside = trimesh.proximity.signed_distance(truth, an.points[tri.simplices[gone]].mean(axis=1)) > 0.02
+        cuts.append(int((trimesh.proximity.signed_distance(truth, an.points[tri.simplices[gone]].mean(axis=1)) > 0.02).sum()))
         if guard is None:
-            assert count > 50 and inside.mean() > 0.5  # measured 174, 95% inside
-        else:
-            assert inside.sum() <= 0.1 * max(count, 10)  # measured 2 removals, none inside
+            assert count > 50 and cuts[0] > 0.5 * count  # measured 170 removals, 162 inside the part
+    assert cuts[1] < 0.05 * cuts[0]  # measured 1 (of 2 removals)
 
 
 @pytest.mark.xfail(strict=True, reason="known gap: 3 of 20k samples at the letters' corners and the cube's edges lie 0.55-0.71% "

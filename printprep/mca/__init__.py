@@ -266,11 +266,11 @@ def extract(
     t = time.perf_counter()
     say("choosing alpha")
     with ThreadPoolExecutor(1) as pool:
-        # what the solid's steps need whatever alpha is, built on the other core meanwhile (the spanning tree
-        # behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved, and creases' 0.3 s search)
-        ahead = pool.submit(_ahead, tri, an.spacing) if solid_rule and rule == "auto" and tri.dim == 3 else None
+        # what the solid's steps need whatever alpha is, built on the other core meanwhile
+        # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
+        ahead = pool.submit(lambda: (S.sample_gap(tri), S.VertexStar(tri))) if solid_rule and rule == "auto" and tri.dim == 3 else None
         value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
-        gap, nearest, star = ahead.result() if ahead is not None else (None, None, None)
+        gap, star = ahead.result() if ahead is not None else (None, None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -287,7 +287,7 @@ def extract(
             stats["simplices_in_pockets"] = int(pocket.sum())
             normals = S.outward_normals(tri, mask)  # (from the carved solid, in parallel with pockets: cube 20k, 17 -> 37 points over)
             mask, creased = S.creases(
-                tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, gap=gap, nearest=nearest,
+                tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, gap=gap,
             )
             stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
@@ -359,17 +359,6 @@ def extract(
         stats=stats,
         warnings=warnings,
     )
-
-
-def _ahead(tri: Any, spacing: float) -> tuple[np.ndarray, np.ndarray, S.VertexStar]:
-    """What the dense solid's steps need whatever alpha is: each simplex's sample gap; the sample nearest
-    to the centroid of those within the creases' reach (others -1, ``creases`` looks at no others); the
-    vertex star."""
-    gap = S.sample_gap(tri)
-    nearest = np.full(tri.n_simplices, -1, np.int64)
-    within = np.nonzero(gap <= CREASE_REACH * spacing)[0]
-    nearest[within] = S.nearest_samples(tri, within)
-    return gap, nearest, S.VertexStar(tri)
 
 
 def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
-from scipy.spatial import cKDTree
 
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation, _by_chunks, facet_radius
 
@@ -40,7 +39,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "outward_normals", "nearest_samples", "creases", "uncover", "drop_small_regions",
+    "outward_normals", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -637,15 +636,9 @@ def outward_normals(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, 
     return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], side != 0
 
 
-def nearest_samples(tri: Triangulation, tets: np.ndarray) -> np.ndarray:
-    """(len(tets),) the point nearest to each simplex's centroid."""
-    tree = cKDTree(tri.coords, balanced_tree=False, compact_nodes=False)
-    return tree.query(tri.coords[tri.simplices[tets]].mean(axis=1))[1]  # type: ignore[no-any-return]
-
-
 def creases(
     tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
-    gap: np.ndarray | None = None, nearest: np.ndarray | None = None,
+    gap: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
 
@@ -653,13 +646,14 @@ def creases(
     engraved letter's corner) further than its radius: the simplices there join samples of
     both faces and are as small as the solid's own, so no alpha and no pocket tells them from
     the solid. What does is the samples' tangent planes: a simplex whose centroid lies more
-    than ``clearance`` (cloud units) outside the tangent plane of the sample nearest to it
-    (``outward_normals``) is outside the surface. Removed from the boundary in, round by
-    round; only within ``reach`` of its nearest vertex (``sample_gap``), since far from the
-    samples a tangent plane says nothing (without it, tunnels 12% of the diagonal deep into
-    the 20 mm cube). Returns (solid, simplices removed); ``make_manifold`` runs after.
-    ``gap``: ``sample_gap(tri)``; ``nearest``: (n_simplices,) ``nearest_samples`` of every simplex
-    within reach (others -1), if already computed.
+    than ``clearance`` (cloud units) outside the tangent plane of its vertex nearest to the
+    centroid (``outward_normals``) is outside the surface. (The nearest sample in the whole
+    cloud did as well, 17 against 18 points off the cube's surface over 6 samplings, and cost
+    a KD-tree search, 0.4 s at 270k points.) Removed from the boundary in, round by round; only
+    within ``reach`` of that vertex (``sample_gap``), since far from the samples a tangent
+    plane says nothing (without it, tunnels 12% of the diagonal deep into the 20 mm cube).
+    Returns (solid, simplices removed); ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``,
+    if already computed.
     """
     vectors, valid = normals
     s = tri.simplices
@@ -671,8 +665,9 @@ def creases(
         cand = cand[solid[cand] & ~tri.flat[cand]]
         near = sample_gap(tri, cand) if gap is None else gap[cand]
         cand = cand[near <= reach]
-        centroid = tri.coords[s[cand]].mean(axis=1)
-        q = nearest_samples(tri, cand) if nearest is None else nearest[cand]
+        corners = tri.coords[s[cand]]
+        centroid = corners.mean(axis=1)
+        q = s[cand, np.argmin(np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None]), axis=1)]
         outside = valid[q] & (np.einsum("ij,ij->i", centroid - tri.coords[q], vectors[q]) > lo)
         go = cand[outside]
         if len(go) == 0:
