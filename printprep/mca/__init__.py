@@ -27,7 +27,7 @@ from printprep.mca.alpha import (
     parse_alpha,
     spectrum,
 )
-from printprep.mca.delaunay import plane_frame, triangulate
+from printprep.mca.delaunay import ensure_normals, plane_frame, triangulate
 from printprep.mca.planar import extrude, sheet_faces
 from printprep.mesh import Mesh
 
@@ -268,9 +268,9 @@ def extract(
     with ThreadPoolExecutor(1) as pool:
         # what the solid's steps need whatever alpha is, built on the other core meanwhile
         # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
-        ahead = pool.submit(lambda: (S.sample_gap(tri), S.VertexStar(tri))) if solid_rule and rule == "auto" and tri.dim == 3 else None
+        ahead = pool.submit(lambda: (S.sample_gap(tri), S.VertexStar(tri), ensure_normals(tri))) if solid_rule and rule == "auto" and tri.dim == 3 else None
         value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
-        gap, star = ahead.result() if ahead is not None else (None, None)
+        gap, star, _ = ahead.result() if ahead is not None else (None, None, None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -63,7 +63,8 @@ class Triangulation:
         boundary facets without geometry (``solid.boundary_facets``)
     spacing : float, median distance from a point to its nearest neighbour, cloud units
     normals : (n, 3) float64 or None, unit normal of the plane through each point's NORMAL_NEIGHBOURS
-        nearest points (principal components; unoriented); 3D only (``solid.outward_normals`` orients them)
+        nearest points (principal components; unoriented); 3D only, computed beside Qhull or by
+        ``ensure_normals`` (``solid.outward_normals`` orients them)
     near : (n, NORMAL_NEIGHBOURS) int32 or None, those neighbours, nearest first (the point itself)
     """
 
@@ -125,6 +126,13 @@ def point_normals(coords: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.nd
     return normals, near
 
 
+def ensure_normals(tri: Triangulation) -> np.ndarray | None:
+    """``tri.normals``, filled with ``tri.near`` (3D) if the triangulation did not (TetGen)."""
+    if tri.dim == 3 and tri.normals is None:
+        tri.normals, tri.near = point_normals(tri.coords, cKDTree(tri.coords, balanced_tree=False, compact_nodes=False), NORMAL_NEIGHBOURS)
+    return tri.normals
+
+
 def triangulate(
     points: np.ndarray,
     *,
@@ -165,8 +173,9 @@ def triangulate(
         tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
         spacing = median_spacing(coords, tree)
         # the points' tangent planes, for the solid's creases (solid.creases): 270k points, 2 s of the
-        # other core while Qhull runs 9 s on this one
-        normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 else None
+        # other core while Qhull runs 9 s on this one. TetGen holds the GIL: after it, they would add
+        # those 2 s, so they are left to ensure_normals, beside auto alpha's spanning tree.
+        normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 and engine == "qhull" else None
         if meanwhile is not None:
             meanwhile()
         return spacing, normals
