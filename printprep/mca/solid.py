@@ -710,7 +710,7 @@ def uncover(
     deepest go first. No flat simplex is ever exposed. With ``normals`` (``outward_normals``),
     the apex must also lie under the facet along its own normal: a sample on a face next to
     a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
-    edge deeper (the 20 mm cube at 20k points: half the removals, surface p99 0.41 -> 0.35%).
+    edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface p99 0.41 -> 0.33%).
     Returns (solid, simplices removed).
     """
     s, nb_all = tri.simplices, tri.neighbors
