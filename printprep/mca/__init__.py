@@ -62,7 +62,7 @@ POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 # sample whose centroid lies more than CREASE_CLEARANCE spacings outside the tangent plane of its vertex nearest
 # to the centroid. Measured on the cube (20k, seeds 1-6; points over 0.5% of the diagonal, surface p99): clearance
 # 0.03: 15, 0.31-0.36%; 0.1: 17, 0.33-0.37%; 0.25: 29; reach 2: 14 but p99 0.33-0.38%; 3 and 4: 17. Without
-# creases: about 40 a seed, p99 0.53-0.56%.
+# creases: about 40 a seed, p99 0.53-0.56%. (Swept with the nearest sample over the cloud; the nearest vertex gives 18.)
 CREASE_CLEARANCE, CREASE_REACH = 0.1, 3.0
 
 Progress = Callable[[str], None]

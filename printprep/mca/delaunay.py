@@ -40,7 +40,7 @@ ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
 PERTURBATION = 1e-6  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
-NORMAL_NEIGHBOURS = 16  # points in each tangent plane (Triangulation.normals); cube 20k, 6 seeds, points over 0.5%: 8: 46, 12 and 16: 17, 24: 22
+NORMAL_NEIGHBOURS = 16  # points in each tangent plane (Triangulation.normals); cube 20k, 6 seeds, points over 0.5% (creases by the nearest sample): 8: 46, 12 and 16: 17, 24: 22
 
 
 @dataclass
