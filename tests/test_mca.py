@@ -89,7 +89,7 @@ def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
     assert res.rule == "auto" and res.solid_rule
     p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
     assert p99 < 0.004  # 99% of the surface within 0.4% of the diagonal
-    assert p99 < 0.002  # with pockets 0.147% (0.260% without)
+    assert p99 < 0.002  # 0.107% (with pockets alone 0.147%, with neither pockets nor creases 0.260%)
 
 
 @pytest.mark.parametrize("seed", [3, 11])
@@ -197,7 +197,7 @@ def test_auto_spot_50k_every_point_near_surface() -> None:
     fifth point 0.35%); before pockets and the half-spacing uncover depth, 11 of the 50k did not."""
     pts, truth = surface_sample("c3d_spot.obj", 50_000)
     p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-    assert p99 < 0.002  # 0.086%
+    assert p99 < 0.002  # 0.056% (0.086% before creases)
     assert worst < 0.005
 
 
@@ -282,11 +282,11 @@ def test_auto_cube_every_point_near_surface() -> None:
 
 
 def test_auto_cube_surface_follows_engraving_at_50k() -> None:
-    """Pockets open the engraved letters (before them, 99th percentile 0.58% at 50k points)."""
+    """Pockets open the engraved letters and creases their inner corners (before either, 99th percentile 0.58% at 50k points)."""
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 50_000)
     res = mesh_cloud(pts)
-    p99, _ = _check_solid(res, truth, pts, volume_rel=0.002)  # +0.07% (was +0.22%)
-    assert p99 < 0.004  # 0.369%
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.002)  # -0.03% (+0.07% before creases, +0.22% before pockets)
+    assert p99 < 0.004  # 0.173% (0.369% before creases)
 
 
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:
