@@ -659,7 +659,8 @@ def creases(
     s = tri.simplices
     solid = solid.copy()
     lo = clearance / tri.scale
-    cand = np.unique(_boundary_simplices(tri, solid)[0])
+    t_b = _boundary_simplices(tri, solid)[0]  # in order: its runs are the boundary simplices
+    cand = t_b[np.r_[True, t_b[1:] != t_b[:-1]]] if len(t_b) else t_b
     removed = 0
     while len(cand):
         cand = cand[solid[cand] & ~tri.flat[cand]]
