@@ -243,7 +243,14 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
     import trimesh
 
     from printprep.analysis.deviation import point_mesh_distance
-    from printprep.mca import CREASE_CLEARANCE, CREASE_REACH, UNCOVER_DEPTH, UNCOVER_HEIGHT, UNCOVER_RADIUS
+    from printprep.mca import (
+        CREASE_CLEARANCE,
+        CREASE_REACH,
+        CREASE_ROUGHNESS,
+        UNCOVER_DEPTH,
+        UNCOVER_HEIGHT,
+        UNCOVER_RADIUS,
+    )
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     an = analyse(pts)
@@ -251,7 +258,7 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
     tri, sp = an.tri, an.spacing
     before = _pocketed(an, res.alpha)
     normals = S.outward_normals(tri, before)
-    after, removed = S.creases(tri, before, normals, clearance=CREASE_CLEARANCE * sp, reach=CREASE_REACH * sp)
+    after, removed = S.creases(tri, before, normals, clearance=CREASE_CLEARANCE * sp, reach=CREASE_REACH * sp, max_roughness=CREASE_ROUGHNESS)
     assert removed == res.stats["simplices_in_creases"] > 1000  # measured 3752
     gone = np.nonzero(before & ~after)[0]
     centroid = an.points[tri.simplices[gone]].mean(axis=1)
@@ -270,6 +277,17 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
         if guard is None:
             assert count > 50 and cuts[0] > 0.5 * count  # measured 170 removals, 162 inside the part
     assert cuts[1] < 0.05 * cuts[0]  # measured 1 (of 2 removals)
+
+
+def test_no_creases_in_a_coarse_cloud() -> None:
+    """A few dozen points give no tangent planes: each point's 16 neighbours span the whole object.
+    Judged by them, creases carved 17% of the 8 corners of a cube and 58% of 5 points on a sphere."""
+    from scipy.spatial import ConvexHull
+
+    for pts in (np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float), sphere_points(5, seed=5), sphere_points(8, seed=8)):
+        res = mesh_cloud(pts)
+        assert res.stats.get("simplices_in_creases", 0) == 0
+        assert res.mesh.volume == pytest.approx(ConvexHull(pts).volume, rel=1e-4)  # the points move by 1e-6 (PERTURBATION)
 
 
 @pytest.mark.xfail(strict=True, reason="known gap: 3 of 20k samples at the letters' corners and the cube's edges lie 0.55-0.71% "

@@ -63,7 +63,10 @@ POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 # to the centroid. Measured on the cube (20k, seeds 1-6; points over 0.5% of the diagonal, surface p99): clearance
 # 0.03: 15, 0.31-0.36%; 0.1: 17, 0.33-0.37%; 0.25: 29; reach 2: 14 but p99 0.33-0.38%; 3 and 4: 17. Without
 # creases: about 40 a seed, p99 0.53-0.56%. (Swept with the nearest sample over the cloud; the nearest vertex gives 18.)
-CREASE_CLEARANCE, CREASE_REACH = 0.1, 3.0
+# A vertex whose 16 neighbours lie near one plane (roughness under CREASE_ROUGHNESS, see delaunay.point_normals;
+# 1/3 for points spread evenly) is preferred: cube 20k, 6 seeds, 18 -> 15 points over, p99 0.32-0.37% -> 0.31-0.36%
+# (0.003: the same), Spot unchanged; a cloud whose median roughness is above it gets no creases (a few dozen points).
+CREASE_CLEARANCE, CREASE_REACH, CREASE_ROUGHNESS = 0.1, 3.0, 0.01
 
 Progress = Callable[[str], None]
 
@@ -290,7 +293,8 @@ def extract(
             stats["simplices_in_pockets"] = int(pocket.sum())
             normals = S.outward_normals(tri, mask)  # (from the carved solid, in parallel with pockets: cube 20k, 17 -> 37 points over)
             mask, creased = S.creases(
-                tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, gap=gap,
+                tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
+                gap=gap,
             )
             stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)

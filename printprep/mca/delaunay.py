@@ -66,6 +66,7 @@ class Triangulation:
         nearest points (principal components; unoriented); 3D only, computed beside Qhull or by
         ``ensure_normals`` (``solid.outward_normals`` orients them)
     near : (n, NORMAL_NEIGHBOURS) int32 or None, those neighbours, nearest first (the point itself)
+    roughness : (n,) float32 or None, how far those neighbours are from lying in one plane (``point_normals``)
     """
 
     dim: int
@@ -82,6 +83,7 @@ class Triangulation:
     spacing: float
     normals: np.ndarray | None = None
     near: np.ndarray | None = None
+    roughness: np.ndarray | None = None
 
     @property
     def n_simplices(self) -> int:
@@ -110,26 +112,31 @@ def median_spacing(coords: np.ndarray, tree: cKDTree | None = None) -> float:
     return float(np.median(d[:, 1]))
 
 
-def point_normals(coords: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """(unit normals (n, 3), neighbours (n, k) int32): the direction of least spread of each
-    point's k nearest points (PCA), unoriented. Block by block, so the (n, k, 3) gather stays small."""
+def point_normals(coords: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(unit normals (n, 3), neighbours (n, k) int32, roughness (n,) float32): the direction of least
+    spread of each point's k nearest points (PCA), unoriented, and that spread's share of the total
+    (0 on a plane, 1/3 for points spread evenly in 3D). Block by block, so the (n, k, 3) gather stays small."""
     k = min(k, len(coords))
     normals = np.empty_like(coords)
     near = np.empty((len(coords), k), np.int32)
+    roughness = np.empty(len(coords), np.float32)
     for i in range(0, len(coords), CHUNK):
         _, nb = tree.query(coords[i : i + CHUNK], k=k)
         q = coords[nb]
         q -= q.mean(axis=1, keepdims=True)
-        _, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))
+        values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))
         normals[i : i + CHUNK] = vectors[:, :, 0]
         near[i : i + CHUNK] = nb
-    return normals, near
+        roughness[i : i + CHUNK] = values[:, 0] / np.maximum(values.sum(axis=1), 1e-300)
+    return normals, near, roughness
 
 
 def ensure_normals(tri: Triangulation) -> np.ndarray | None:
     """``tri.normals``, filled with ``tri.near`` (3D) if the triangulation did not (TetGen)."""
     if tri.dim == 3 and tri.normals is None:
-        tri.normals, tri.near = point_normals(tri.coords, cKDTree(tri.coords, balanced_tree=False, compact_nodes=False), NORMAL_NEIGHBOURS)
+        tri.normals, tri.near, tri.roughness = point_normals(
+            tri.coords, cKDTree(tri.coords, balanced_tree=False, compact_nodes=False), NORMAL_NEIGHBOURS
+        )
     return tri.normals
 
 
@@ -169,7 +176,7 @@ def triangulate(
     rng = np.random.default_rng(PERTURBATION_SEED)
     coords = coords + rng.uniform(-PERTURBATION, PERTURBATION, coords.shape)
 
-    def beside() -> tuple[float, tuple[np.ndarray, np.ndarray] | None]:
+    def beside() -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
         tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
         spacing = median_spacing(coords, tree)
         # the points' tangent planes, for the solid's creases (solid.creases): 270k points, 2 s of the
@@ -193,7 +200,7 @@ def triangulate(
         spacing_n, normals = spacing.result()
     radius, size, flat, positive = _circumradii(coords, simplices)
     return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat, positive,
-                         spacing_n * scale, *(normals or (None, None)))
+                         spacing_n * scale, *(normals or (None, None, None)))
 
 
 def delaunay_engine() -> str:

@@ -638,7 +638,7 @@ def outward_normals(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, 
 
 def creases(
     tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
-    gap: np.ndarray | None = None,
+    max_roughness: float, gap: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
 
@@ -647,14 +647,22 @@ def creases(
     both faces and are as small as the solid's own, so no alpha and no pocket tells them from
     the solid. What does is the samples' tangent planes: a simplex whose centroid lies more
     than ``clearance`` (cloud units) outside the tangent plane of its vertex nearest to the
-    centroid (``outward_normals``) is outside the surface. (The nearest sample in the whole
-    cloud did as well, 17 against 18 points off the cube's surface over 6 samplings, and cost
-    a KD-tree search, 0.4 s at 270k points.) Removed from the boundary in, round by round; only
-    within ``reach`` of that vertex (``sample_gap``), since far from the samples a tangent
-    plane says nothing (without it, tunnels 12% of the diagonal deep into the 20 mm cube).
+    centroid (``outward_normals``) is outside the surface. A vertex whose neighbourhood is flat
+    (``tri.roughness`` under ``max_roughness``) is preferred: at a crease or corner the 16 points
+    span two or three faces and their plane is neither. And a cloud whose neighbourhoods are
+    mostly not flat is too coarse for tangent planes: its 16 points span the whole object
+    (creases carved half of an 8-point cube), so it gets no creases. (The nearest sample in the
+    whole cloud did as well as the nearest vertex, and cost a KD-tree search, 0.4 s at 270k
+    points.) Removed from
+    the boundary in, round by round; only within ``reach`` of its nearest vertex (``sample_gap``),
+    since far from the samples a tangent plane says nothing (without it, tunnels 12% of the
+    diagonal deep into the 20 mm cube).
     Returns (solid, simplices removed); ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``,
     if already computed.
     """
+    assert tri.roughness is not None
+    if not np.median(tri.roughness) < max_roughness:
+        return solid, 0
     vectors, valid = normals
     s = tri.simplices
     solid = solid.copy()
@@ -668,7 +676,9 @@ def creases(
         cand = cand[near <= reach]
         corners = tri.coords[s[cand]]
         centroid = corners.mean(axis=1)
-        q = s[cand, np.argmin(np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None]), axis=1)]
+        distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
+        flat = tri.roughness[s[cand]] < max_roughness
+        q = s[cand, np.argmin(np.where(flat | ~flat.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
         outside = valid[q] & (np.einsum("ij,ij->i", centroid - tri.coords[q], vectors[q]) > lo)
         go = cand[outside]
         if len(go) == 0:
