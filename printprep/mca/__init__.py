@@ -291,7 +291,8 @@ def extract(
             pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
-            normals = S.outward_normals(tri, mask)  # (from the carved solid, in parallel with pockets: cube 20k, 17 -> 37 points over)
+            # oriented by the pocketed solid (by the carved one, to run beside pockets: cube 20k, 17 -> 37 points over)
+            normals = S.outward_normals(tri, mask)
             mask, creased = S.creases(
                 tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
                 gap=gap,

@@ -132,7 +132,7 @@ def point_normals(coords: np.ndarray, tree: cKDTree, k: int = 16) -> tuple[np.nd
 
 
 def ensure_normals(tri: Triangulation) -> np.ndarray | None:
-    """``tri.normals``, filled with ``tri.near`` (3D) if the triangulation did not (TetGen)."""
+    """``tri.normals``, filled in with ``tri.near`` and ``tri.roughness`` (3D) if the triangulation did not (TetGen)."""
     if tri.dim == 3 and tri.normals is None:
         tri.normals, tri.near, tri.roughness = point_normals(
             tri.coords, cKDTree(tri.coords, balanced_tree=False, compact_nodes=False), NORMAL_NEIGHBOURS
