@@ -55,6 +55,8 @@ def test_mesh_command_writes_a_printable_stl(runner, tmp_path) -> None:
     mesh, kind = read_mesh(out)
     assert kind == "STL ascii" and mesh.to_trimesh().is_volume
     assert "alpha" in result.output and "cm" in result.output
+    solid_line = next(line for line in result.output.splitlines() if line.startswith("solid "))
+    assert "carved in creases" in solid_line and "flipped for a 2-manifold" in solid_line  # what the solid rules did
 
 
 def test_mesh_paper_rule_is_written_but_flagged(runner, tmp_path) -> None:

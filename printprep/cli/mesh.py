@@ -73,6 +73,13 @@ def mesh(
               f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
     out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded; Delaunay by {ENGINE_NAMES[res.delaunay]})")
     out.print(f"alpha     {res.alpha:.6g} {units.value} ({res.rule}; spectrum {spec['min']:.4g} .. {spec['max']:.4g}, median {spec['median']:.4g}, a radius in the cloud's units)")
+    if res.solid_rule:
+        kind_of = "triangles" if res.planar else "tetrahedra"
+        steps = [f"{what} {res.stats[key]}" for key, what in (
+            ("simplices_in_pockets", "carved in pockets"), ("simplices_in_creases", "carved in creases"),
+            ("simplices_flipped", "flipped for a 2-manifold"), ("simplices_uncovered", "removed to uncover buried points"),
+        ) if key in res.stats]
+        out.print(f"solid     carved from outside at alpha; {kind_of} {', '.join(steps)}")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
     out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")
     out.print(f"wrote     {output} ({kind})")
