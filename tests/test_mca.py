@@ -227,7 +227,7 @@ def test_outward_normals_point_out_of_the_part() -> None:
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
     an = analyse(pts)
-    normals, valid = S.outward_normals(an.tri, _pocketed(an, extract(an).alpha))
+    normals, valid = S.outward_normals(an.tri, S.boundary_normals(an.tri, _pocketed(an, extract(an).alpha)))
     _, _, face = trimesh.proximity.closest_point(truth, pts)
     agree = np.einsum("ij,ij->i", truth.face_normals[face], normals)
     assert valid.mean() > 0.999
@@ -257,7 +257,7 @@ def test_creases_carve_what_lies_outside_the_part() -> None:
     res = extract(an)
     tri, sp = an.tri, an.spacing
     before = _pocketed(an, res.alpha)
-    normals = S.outward_normals(tri, before)
+    normals = S.outward_normals(tri, S.boundary_normals(tri, before))
     after, removed = S.creases(tri, before, normals, clearance=CREASE_CLEARANCE * sp, reach=CREASE_REACH * sp, max_roughness=CREASE_ROUGHNESS)
     assert removed == res.stats["simplices_in_creases"] > 1000  # measured 3752
     gone = np.nonzero(before & ~after)[0]

@@ -288,11 +288,19 @@ def extract(
         normals = None
         if dense:
             rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
-            pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
+            with ThreadPoolExecutor(1) as pool:  # the carved solid's boundary normals on the other core meanwhile
+                carved = pool.submit(S.boundary_normals, tri, mask)
+                pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
+                sums = carved.result()
+            # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over);
+            # the pockets change only their simplices' facets and their neighbours'
+            changed = np.nonzero(pocket)[0]
+            changed = np.unique(np.concatenate([changed, tri.neighbors[changed].ravel()]))
+            changed = changed[changed >= 0]
+            sums += S.boundary_normals(tri, mask & ~pocket, changed) - S.boundary_normals(tri, mask, changed)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
-            # oriented by the pocketed solid (by the carved one, to run beside pockets: cube 20k, 17 -> 37 points over)
-            normals = S.outward_normals(tri, mask)
+            normals = S.outward_normals(tri, sums)
             mask, creased = S.creases(
                 tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
                 gap=gap,

@@ -39,7 +39,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "outward_normals", "creases", "uncover", "drop_small_regions",
+    "boundary_normals", "outward_normals", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -616,24 +616,31 @@ def _facet_size(p: np.ndarray) -> np.ndarray:
 
 
 # -- creases: what lies outside the samples' tangent planes ------------------------
-def outward_normals(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(normals (n, 3), valid (n,)): ``tri.normals`` turned to point out of the solid.
+def boundary_normals(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
+    """(n, 4) at each point, the sum of the unit outward normals of the solid's boundary faces through it,
+    and how many there are; of the facets of ``tets`` only, if given (sums over parts add up)."""
+    c, n = tri.coords, len(tri.coords)
+    faces = boundary_facets(tri, solid, tets)
+    fn = np.cross(c[faces[:, 1]] - c[faces[:, 0]], c[faces[:, 2]] - c[faces[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    corners = faces.ravel()
+    return np.column_stack([np.bincount(corners, weights=np.repeat(fn[:, d], 3), minlength=n) for d in range(3)]
+                           + [np.bincount(corners, minlength=n).astype(float)])
+
+
+def outward_normals(tri: Triangulation, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (n, 3), valid (n,)): ``tri.normals`` turned to point out of the solid whose
+    ``boundary_normals`` are ``sums``.
 
     Each point's normal takes the side of the outward normals of the solid's boundary at its
     neighbours (``tri.near``): a sum over 16 points, so a fold of the boundary at one of them
     does not flip it (taking each on-surface point's own boundary normal flipped 122 of the
     cube's 20k). Invalid: a point none of whose neighbours is on the boundary."""
     assert tri.normals is not None and tri.near is not None
-    c, n = tri.coords, len(tri.coords)
-    faces = boundary_facets(tri, solid)
-    fn = np.cross(c[faces[:, 1]] - c[faces[:, 0]], c[faces[:, 2]] - c[faces[:, 0]])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    corners = faces.ravel()
-    vn = np.column_stack([np.bincount(corners, weights=np.repeat(fn[:, d], 3), minlength=n) for d in range(3)])
-    k = tri.near.shape[1]
-    around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n))  # rows: the neighbours
-    side = np.einsum("ij,ij->i", tri.normals, around @ vn)
-    return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], side != 0
+    n, k = tri.near.shape
+    around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)) @ sums  # rows: the neighbours
+    side = np.einsum("ij,ij->i", tri.normals, around[:, :3])
+    return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], (around[:, 3] > 0.5) & (side != 0)
 
 
 def creases(
