@@ -743,10 +743,10 @@ def uncover(
         cand = cand[solid[cand] & (tri.radius[cand] > min_radius) & ~tri.flat[cand]]
         open_ = _open_facets(tri, solid, cand)
         j = np.argmax(open_, axis=1)
-        nbs = nb_all[cand]
-        exposes_flat = (~open_ & np.where(nbs >= 0, tri.flat[np.maximum(nbs, 0)], False)).any(axis=1)
-        ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]] & ~exposes_flat
-        cand, j = cand[ok], j[ok]
+        ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]]
+        cand, j, open_ = cand[ok], j[ok], open_[ok]
+        exposes_flat = (~open_ & np.append(tri.flat, False)[tri.across[cand]]).any(axis=1)
+        cand, j = cand[~exposes_flat], j[~exposes_flat]
         facet = tri.coords[s[cand[:, None], FACET_OTHERS[tri.dim][j]]]
         area = _facet_size(facet)
         height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
