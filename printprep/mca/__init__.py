@@ -294,9 +294,9 @@ def extract(
                 sums = carved.result()
             # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over);
             # the pockets change only their simplices' facets and their neighbours'
-            changed = np.nonzero(pocket)[0]
-            changed = np.unique(np.concatenate([changed, tri.neighbors[changed].ravel()]))
-            changed = changed[changed >= 0]
+            changed = np.append(pocket, False)  # (the last entry: beyond the hull)
+            changed[tri.across[pocket].ravel()] = True
+            changed = np.nonzero(changed[:-1])[0]
             sums += S.boundary_normals(tri, mask & ~pocket, changed) - S.boundary_normals(tri, mask, changed)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
