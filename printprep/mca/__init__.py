@@ -274,9 +274,9 @@ def extract(
     with ThreadPoolExecutor(1) as pool:
         # what the solid's steps need whatever alpha is, built on the other core meanwhile
         # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
-        ahead = pool.submit(lambda: (S.sample_gap(tri), S.VertexStar(tri), ensure_normals(tri))) if solid_rule and rule == "auto" and tri.dim == 3 else None
+        ahead = pool.submit(_ahead, tri) if solid_rule and rule == "auto" and tri.dim == 3 else None
         value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
-        gap, star, _ = ahead.result() if ahead is not None else (None, None, None)
+        gap, sides, star = ahead.result() if ahead is not None else (None, None, None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -303,7 +303,7 @@ def extract(
             normals = S.outward_normals(tri, sums)
             mask, creased = S.creases(
                 tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
-                gap=gap,
+                gap=gap, sides=sides,
             )
             stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
@@ -375,6 +375,13 @@ def extract(
         stats=stats,
         warnings=warnings,
     )
+
+
+def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], S.VertexStar]:
+    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases), each simplex's
+    nearest tangent plane (creases; the planes first, after TetGen), the vertex star (make_manifold)."""
+    ensure_normals(tri)
+    return S.sample_gap(tri), S.crease_sides(tri, CREASE_ROUGHNESS), S.VertexStar(tri)
 
 
 def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:

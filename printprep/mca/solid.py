@@ -39,7 +39,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "boundary_normals", "outward_normals", "creases", "uncover", "drop_small_regions",
+    "boundary_normals", "outward_normals", "crease_sides", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -603,6 +603,24 @@ def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray
     return np.sqrt(np.min([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners], axis=0))
 
 
+def crease_sides(tri: Triangulation, max_roughness: float, tets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(vertex, side) of each simplex for ``creases``: its vertex nearest to the centroid among those
+    whose neighbourhood is flat (``tri.roughness`` under ``max_roughness``; among all if none is), and
+    the centroid's height over that vertex's tangent plane along its unoriented normal (normalised units)."""
+    assert tri.normals is not None and tri.roughness is not None
+    simplices = tri.simplices if tets is None else tri.simplices[tets]
+    return _by_chunks(_nearest_plane, simplices, tri.coords, tri.normals, tri.roughness < max_roughness)  # type: ignore[no-any-return]
+
+
+def _nearest_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    corners = coords[simplices]
+    centroid = corners.mean(axis=1)
+    distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
+    good = flat[simplices]
+    q = simplices[np.arange(len(simplices)), np.argmin(np.where(good | ~good.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
+    return q, np.einsum("ij,ij->i", centroid - coords[q], normals[q])
+
+
 def _facet_area(tri: Triangulation, tets: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Area (length in 2D) of the facet opposite local vertex ``j`` of each simplex, in cloud units."""
     return _facet_size(tri.coords[tri.simplices[tets[:, None], FACET_OTHERS[tri.dim][j]]]) * tri.scale ** (tri.dim - 1)
@@ -645,7 +663,7 @@ def outward_normals(tri: Triangulation, sums: np.ndarray) -> tuple[np.ndarray, n
 
 def creases(
     tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
-    max_roughness: float, gap: np.ndarray | None = None,
+    max_roughness: float, gap: np.ndarray | None = None, sides: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int]:
     """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
 
@@ -660,18 +678,16 @@ def creases(
     mostly not flat is too coarse for tangent planes: its 16 points span the whole object
     (creases carved half of an 8-point cube), so it gets no creases. (The nearest sample in the
     whole cloud did as well as the nearest vertex, and cost a KD-tree search, 0.4 s at 270k
-    points.) Removed from
-    the boundary in, round by round; only within ``reach`` of its nearest vertex (``sample_gap``),
-    since far from the samples a tangent plane says nothing (without it, tunnels 12% of the
-    diagonal deep into the 20 mm cube).
-    Returns (solid, simplices removed); ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``,
-    if already computed.
+    points.) Removed from the boundary in, round by round; only within ``reach`` of its nearest
+    vertex (``sample_gap``), since far from the samples a tangent plane says nothing (without it,
+    tunnels 12% of the diagonal deep into the 20 mm cube). Returns (solid, simplices removed); ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``;
+    ``sides``: ``crease_sides(tri, max_roughness)``; if already computed.
     """
-    assert tri.roughness is not None
+    assert tri.roughness is not None and tri.normals is not None
     if not np.median(tri.roughness) < max_roughness:
         return solid, 0
     vectors, valid = normals
-    s = tri.simplices
+    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
     solid = solid.copy()
     lo = clearance / tri.scale
     t_b = _boundary_simplices(tri, solid)[0]  # in order: its runs are the boundary simplices
@@ -681,12 +697,8 @@ def creases(
         cand = cand[solid[cand] & ~tri.flat[cand]]
         near = sample_gap(tri, cand) if gap is None else gap[cand]
         cand = cand[near <= reach]
-        corners = tri.coords[s[cand]]
-        centroid = corners.mean(axis=1)
-        distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
-        flat = tri.roughness[s[cand]] < max_roughness
-        q = s[cand, np.argmin(np.where(flat | ~flat.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
-        outside = valid[q] & (np.einsum("ij,ij->i", centroid - tri.coords[q], vectors[q]) > lo)
+        q, side = crease_sides(tri, max_roughness, cand) if sides is None else (sides[0][cand], sides[1][cand])
+        outside = valid[q] & (side * turned[q] > lo)
         go = cand[outside]
         if len(go) == 0:
             break
