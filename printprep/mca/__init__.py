@@ -276,7 +276,7 @@ def extract(
         # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
         ahead = pool.submit(_ahead, tri) if solid_rule and rule == "auto" and tri.dim == 3 else None
         value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
-        gap, sides, star = ahead.result() if ahead is not None else (None, None, None)
+        gap, star = ahead.result() if ahead is not None else (None, None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -288,10 +288,11 @@ def extract(
         normals = None
         if dense:
             rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
-            with ThreadPoolExecutor(1) as pool:  # the carved solid's boundary normals on the other core meanwhile
+            with ThreadPoolExecutor(1) as pool:  # on the other core meanwhile: the carved solid's boundary normals, the planes
                 carved = pool.submit(S.boundary_normals, tri, mask)
+                planes = pool.submit(S.crease_sides, tri, CREASE_ROUGHNESS)
                 pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
-                sums = carved.result()
+                sums, sides = carved.result(), planes.result()
             # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over);
             # the pockets change only their simplices' facets and their neighbours'
             changed = np.append(pocket, False)  # (the last entry: beyond the hull)
@@ -377,11 +378,11 @@ def extract(
     )
 
 
-def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray], S.VertexStar]:
-    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases), each simplex's
-    nearest tangent plane (creases; the planes first, after TetGen), the vertex star (make_manifold)."""
+def _ahead(tri: Any) -> tuple[np.ndarray, S.VertexStar]:
+    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases), the vertex
+    star (make_manifold); and the tangent planes, if the triangulation left them (TetGen)."""
     ensure_normals(tri)
-    return S.sample_gap(tri), S.crease_sides(tri, CREASE_ROUGHNESS), S.VertexStar(tri)
+    return S.sample_gap(tri), S.VertexStar(tri)
 
 
 def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
