@@ -293,12 +293,8 @@ def extract(
                 planes = pool.submit(S.crease_sides, tri, CREASE_ROUGHNESS)
                 pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
                 sums, sides = carved.result(), planes.result()
-            # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over);
-            # the pockets change only their simplices' facets and their neighbours'
-            changed = np.append(pocket, False)  # (the last entry: beyond the hull)
-            changed[tri.across[pocket].ravel()] = True
-            changed = np.nonzero(changed[:-1])[0]
-            sums += S.boundary_normals(tri, mask & ~pocket, changed) - S.boundary_normals(tri, mask, changed)
+            # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
+            sums = S.boundary_normals_after(tri, sums, mask, mask & ~pocket)
             mask &= ~pocket
             stats["simplices_in_pockets"] = int(pocket.sum())
             normals = S.outward_normals(tri, sums)
@@ -312,7 +308,7 @@ def extract(
         if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
             mask, uncovered = S.uncover(
                 tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
-                max_height=UNCOVER_HEIGHT * value, normals=normals if dense else None,
+                max_height=UNCOVER_HEIGHT * value, normals=normals,
             )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold

@@ -206,8 +206,9 @@ def _sealing_alpha(tri: Triangulation, dual: Dual, leaking_rung: tuple[float, fl
 
 class _Regions:
     """The solid regions holding at least SIGNIFICANT_REGION of a solid's volume, and those of any
-    solid containing it without a components pass over the whole triangulation: the larger solid's regions are the smaller one's joined through the
-    simplices it adds (a graph of those simplices and one node per region)."""
+    solid containing it without a components pass over the whole triangulation: the larger solid's
+    regions are the smaller one's joined through the simplices it adds (a graph of those simplices
+    and one node per region)."""
 
     def __init__(self, tri: Triangulation, dual: Dual, solid: np.ndarray) -> None:
         self.tri, self.dual, self.solid = tri, dual, solid

@@ -39,7 +39,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "boundary_normals", "outward_normals", "crease_sides", "creases", "uncover", "drop_small_regions",
+    "boundary_normals", "boundary_normals_after", "outward_normals", "crease_sides", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -185,6 +185,11 @@ def _boundary_simplices(tri: Triangulation, solid: np.ndarray) -> tuple[np.ndarr
     inside = np.nonzero(solid)[0]
     t_loc, j = np.nonzero(_open_facets(tri, solid, inside))
     return inside[t_loc], j
+
+
+def _distinct(ordered: np.ndarray) -> np.ndarray:
+    """The distinct values of a sorted array (np.unique without its sort)."""
+    return ordered[np.r_[True, ordered[1:] != ordered[:-1]]] if len(ordered) else ordered
 
 
 def boundary_facets(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
@@ -603,24 +608,6 @@ def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray
     return np.sqrt(np.min([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners], axis=0))
 
 
-def crease_sides(tri: Triangulation, max_roughness: float, tets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(vertex, side) of each simplex for ``creases``: its vertex nearest to the centroid among those
-    whose neighbourhood is flat (``tri.roughness`` under ``max_roughness``; among all if none is), and
-    the centroid's height over that vertex's tangent plane along its unoriented normal (normalised units)."""
-    assert tri.normals is not None and tri.roughness is not None
-    simplices = tri.simplices if tets is None else tri.simplices[tets]
-    return _by_chunks(_nearest_plane, simplices, tri.coords, tri.normals, tri.roughness < max_roughness)  # type: ignore[no-any-return]
-
-
-def _nearest_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    corners = coords[simplices]
-    centroid = corners.mean(axis=1)
-    distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
-    good = flat[simplices]
-    q = simplices[np.arange(len(simplices)), np.argmin(np.where(good | ~good.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
-    return q, np.einsum("ij,ij->i", centroid - coords[q], normals[q])
-
-
 def _facet_area(tri: Triangulation, tets: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Area (length in 2D) of the facet opposite local vertex ``j`` of each simplex, in cloud units."""
     return _facet_size(tri.coords[tri.simplices[tets[:, None], FACET_OTHERS[tri.dim][j]]]) * tri.scale ** (tri.dim - 1)
@@ -646,6 +633,16 @@ def boundary_normals(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | N
                            + [np.bincount(corners, minlength=n).astype(float)])
 
 
+def boundary_normals_after(tri: Triangulation, sums: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """``boundary_normals`` of the solid ``after`` from those of ``before`` (``sums``): only the facets
+    of the simplices that changed and of their neighbours differ."""
+    changed = before != after
+    near = np.append(changed, False)  # (the last entry: beyond the hull)
+    near[tri.across[changed].ravel()] = True
+    tets = np.nonzero(near[:-1])[0]
+    return sums + (boundary_normals(tri, after, tets) - boundary_normals(tri, before, tets))
+
+
 def outward_normals(tri: Triangulation, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(normals (n, 3), valid (n,)): ``tri.normals`` turned to point out of the solid whose
     ``boundary_normals`` are ``sums``.
@@ -659,6 +656,24 @@ def outward_normals(tri: Triangulation, sums: np.ndarray) -> tuple[np.ndarray, n
     around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)) @ sums  # rows: the neighbours
     side = np.einsum("ij,ij->i", tri.normals, around[:, :3])
     return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], (around[:, 3] > 0.5) & (side != 0)
+
+
+def crease_sides(tri: Triangulation, max_roughness: float, tets: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(vertex, side) of each simplex for ``creases``: its vertex nearest to the centroid among those
+    whose neighbourhood is flat (``tri.roughness`` under ``max_roughness``; among all if none is), and
+    the centroid's height over that vertex's tangent plane along its unoriented normal (normalised units)."""
+    assert tri.normals is not None and tri.roughness is not None
+    simplices = tri.simplices if tets is None else tri.simplices[tets]
+    return _by_chunks(_nearest_plane, simplices, tri.coords, tri.normals, tri.roughness < max_roughness)  # type: ignore[no-any-return]
+
+
+def _nearest_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    corners = coords[simplices]
+    centroid = corners.mean(axis=1)
+    distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
+    good = flat[simplices]
+    q = simplices[np.arange(len(simplices)), np.argmin(np.where(good | ~good.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
+    return q, np.einsum("ij,ij->i", centroid - coords[q], normals[q])
 
 
 def creases(
@@ -680,8 +695,9 @@ def creases(
     whole cloud did as well as the nearest vertex, and cost a KD-tree search, 0.4 s at 270k
     points.) Removed from the boundary in, round by round; only within ``reach`` of its nearest
     vertex (``sample_gap``), since far from the samples a tangent plane says nothing (without it,
-    tunnels 12% of the diagonal deep into the 20 mm cube). Returns (solid, simplices removed); ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``;
-    ``sides``: ``crease_sides(tri, max_roughness)``; if already computed.
+    tunnels 12% of the diagonal deep into the 20 mm cube). Returns (solid, simplices removed);
+    ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``; ``sides``: ``crease_sides(tri,
+    max_roughness)``; if already computed.
     """
     assert tri.roughness is not None and tri.normals is not None
     if not np.median(tri.roughness) < max_roughness:
@@ -690,8 +706,7 @@ def creases(
     turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
     solid = solid.copy()
     lo = clearance / tri.scale
-    t_b = _boundary_simplices(tri, solid)[0]  # in order: its runs are the boundary simplices
-    cand = t_b[np.r_[True, t_b[1:] != t_b[:-1]]] if len(t_b) else t_b
+    cand = _distinct(_boundary_simplices(tri, solid)[0])
     removed = 0
     while len(cand):
         cand = cand[solid[cand] & ~tri.flat[cand]]
@@ -740,15 +755,15 @@ def uncover(
     deepest go first. No flat simplex is ever exposed. With ``normals`` (``outward_normals``),
     the apex must also lie under the facet along its own normal: a sample on a face next to
     a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
-    edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface p99 0.41 -> 0.33%).
-    Returns (solid, simplices removed).
+    edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface
+    p99 0.41 -> 0.33%). Returns (solid, simplices removed).
     """
     s, nb_all = tri.simplices, tri.neighbors
     solid = solid.copy()
     t_b, j_b = _boundary_simplices(tri, solid)
     on_surface = np.zeros(len(tri.coords), bool)
     on_surface[s[t_b[:, None], FACET_OTHERS[tri.dim][j_b]].ravel()] = True
-    cand = t_b[np.r_[True, t_b[1:] != t_b[:-1]]] if len(t_b) else t_b  # np.nonzero gives rows in order
+    cand = _distinct(t_b)
     lo, hi = depth / tri.scale, max_height / tri.scale
     removed = 0
     for _ in range(max_rounds):
