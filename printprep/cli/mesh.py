@@ -12,7 +12,7 @@ from printprep.cli import app
 from printprep.cli._common import Status, Units, handle_errors, out, warn
 from printprep.errors import InputError, NotPrintable
 from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
-from printprep.mca import analyse, extract, prepare_points
+from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mesh import Mesh
 from printprep.units import to_mm_factor
@@ -61,7 +61,7 @@ def mesh(
     points, thin = prepare_points(c.points, max_points=max_points, voxel=voxel)
     factor = to_mm_factor(units.value)
     with Status(quiet) as status:
-        an = analyse(points, progress=status)
+        an = analyse(points, progress=status, carving=uses_solid(alpha, solid))
         res = extract(an, alpha=alpha, solid=solid, hole_threshold=hole_threshold, region_threshold=region_threshold,
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)

@@ -27,11 +27,11 @@ from printprep.mca.alpha import (
     parse_alpha,
     spectrum,
 )
-from printprep.mca.delaunay import ensure_normals, plane_frame, triangulate
+from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
 from printprep.mca.planar import extrude, sheet_faces
 from printprep.mesh import Mesh
 
-__all__ = ["MCAResult", "mesh_cloud", "prepare_points", "PLANAR_TOLERANCE", "REGION_SHARE"]
+__all__ = ["MCAResult", "Analysis", "analyse", "extract", "uses_solid", "mesh_cloud", "prepare_points", "PLANAR_TOLERANCE", "REGION_SHARE"]
 
 PLANAR_TOLERANCE = 1e-4  # thickness / bounding-box diagonal below which a cloud is planar
 REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
@@ -180,7 +180,11 @@ def _resolve_alpha(rule: str | float, tri: Any, dual: Any, spec: Spectrum, spaci
 
 @dataclass
 class Analysis:
-    """Steps 1-3 of the MCA, computed once and shared by every alpha tried."""
+    """Steps 1-3 of the MCA, computed once and shared by every alpha tried.
+
+    ``gap``, ``sides`` and ``star``: what the solid's steps need whatever alpha is (``solid.sample_gap``
+    for pockets and creases, ``solid.crease_sides``, ``solid.VertexStar`` for make_manifold): the
+    first two for 3D clouds analysed for carving, the star once a dense cloud's pockets were carved."""
 
     points: np.ndarray
     planar: bool
@@ -190,6 +194,9 @@ class Analysis:
     spec: Spectrum
     spacing: float
     timings: dict[str, float]
+    gap: np.ndarray | None = None
+    sides: tuple[np.ndarray, np.ndarray] | None = None
+    star: S.VertexStar | None = None
 
 
 def analyse(
@@ -198,10 +205,15 @@ def analyse(
     planar_tolerance: float = PLANAR_TOLERANCE,
     progress: Progress | None = None,
     meanwhile: Callable[[], object] | None = None,
+    carving: bool = True,
 ) -> Analysis:
     """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3).
 
-    ``meanwhile`` runs in a thread while Qhull triangulates (see ``triangulate``)."""
+    ``meanwhile`` runs in a thread while Qhull triangulates (see ``triangulate``). ``carving``:
+    the solid rules will carve (``uses_solid``), so the widest passages to the outside
+    (``Dual.escape``, a spanning tree on this core) are found now, while the other core
+    measures the simplices and builds ``Analysis.gap`` and ``sides``; otherwise the passages
+    are found when first carved."""
     say = progress or (lambda _: None)
     points = np.ascontiguousarray(points, dtype=np.float64)
     if not np.isfinite(points).all():
@@ -213,14 +225,24 @@ def analyse(
     centre, axes, thin = plane_frame(points)
     planar = thin <= planar_tolerance
     say("Delaunay triangulation" + (" (planar cloud, 2D)" if planar else ""))
-    tri = triangulate(points, planar=planar, frame=(centre, axes), meanwhile=meanwhile)
+    tri = triangulate(points, planar=planar, frame=(centre, axes), meanwhile=meanwhile, measured=False)
     timings["delaunay"] = time.perf_counter() - t
     t = time.perf_counter()
-    spec = spectrum(tri)
-    spacing = tri.spacing
-    dual = S.dual_graph(tri)
+    say("circumradii and the alpha spectrum")
+    dual = S.dual_graph(tri)  # on both cores
+    with ThreadPoolExecutor(1) as pool:  # the spanning tree holds this core; the rest goes to the other
+        beside = pool.submit(_beside_tree, tri, carving)
+        if carving:
+            _ = dual.escape  # computed and kept
+        spec, gap, sides = beside.result()
+    an = Analysis(points, planar, axes, tri, dual, spec, tri.spacing, timings, gap, sides)
     timings["radii"] = time.perf_counter() - t
-    return Analysis(points, planar, axes, tri, dual, spec, spacing, timings)
+    return an
+
+
+def uses_solid(alpha: str | float, solid: bool | None) -> bool:
+    """Whether ``extract`` builds the solid: asked for, or by default for alpha 'auto'."""
+    return (parse_alpha(alpha) == "auto" if isinstance(alpha, str) else False) if solid is None else solid
 
 
 def mesh_cloud(
@@ -232,7 +254,8 @@ def mesh_cloud(
     **options: Any,
 ) -> MCAResult:
     """Mesh a cloud (n, 3) with the MCA; ``options`` are those of ``extract``."""
-    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile)
+    carving = uses_solid(options.get("alpha", "auto"), options.get("solid"))
+    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile, carving=carving)
     return extract(an, progress=progress, **options)
 
 
@@ -267,16 +290,14 @@ def extract(
     timings = dict(an.timings)
     warnings: list[str] = []
     rule = parse_alpha(alpha) if isinstance(alpha, str) else parse_alpha(repr(float(alpha)))
-    solid_rule = (rule == "auto") if solid is None else solid
+    solid_rule = uses_solid(rule, solid)
 
     t = time.perf_counter()
     say("choosing alpha")
-    with ThreadPoolExecutor(1) as pool:
-        # what the solid's steps need whatever alpha is, built on the other core meanwhile
-        # (the spanning tree behind auto alpha leaves it free part of the time: 270k points, 0.3 s saved)
-        ahead = pool.submit(_ahead, tri) if solid_rule and rule == "auto" and tri.dim == 3 else None
-        value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
-        gap, star = ahead.result() if ahead is not None else (None, None)
+    value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
+    if solid_rule and tri.dim == 3 and an.gap is None:  # analysed without carving in mind
+        an.gap, an.sides = _ahead(tri)
+    gap = an.gap
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -288,22 +309,24 @@ def extract(
         normals = None
         if dense:
             rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
-            with ThreadPoolExecutor(1) as pool:  # on the other core meanwhile: the carved solid's boundary normals, the planes
-                carved = pool.submit(S.boundary_normals, tri, mask)
-                planes = pool.submit(S.crease_sides, tri, CREASE_ROUGHNESS)
+            with ThreadPoolExecutor(1) as pool:  # on the other core meanwhile: the carved solid's boundary normals, the star
+                carved_normals = pool.submit(S.boundary_normals, tri, mask)
+                vertex_star = pool.submit(S.VertexStar, tri) if an.star is None else None
                 pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
-                sums, sides = carved.result(), planes.result()
+                sums = carved_normals.result()
+                if vertex_star is not None:
+                    an.star = vertex_star.result()
+            carved, mask = mask, mask & ~pocket
             # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
-            sums = S.boundary_normals_after(tri, sums, mask, mask & ~pocket)
-            mask &= ~pocket
+            sums = S.boundary_normals_after(tri, sums, carved, mask)
             stats["simplices_in_pockets"] = int(pocket.sum())
             normals = S.outward_normals(tri, sums)
             mask, creased = S.creases(
                 tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
-                gap=gap, sides=sides,
+                gap=gap, sides=an.sides,
             )
             stats["simplices_in_creases"] = creased
-        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=star)
+        mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=an.star)
         uncovered = 0
         if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
             mask, uncovered = S.uncover(
@@ -374,11 +397,21 @@ def extract(
     )
 
 
-def _ahead(tri: Any) -> tuple[np.ndarray, S.VertexStar]:
-    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases), the vertex
-    star (make_manifold); and the tangent planes, if the triangulation left them (TetGen)."""
+def _beside_tree(tri: Any, carving: bool) -> tuple[Spectrum, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+    """What ``analyse`` computes beside the spanning tree (on the other core, and on both where the
+    tree waits for memory): the measures, the spectrum, and for carving in 3D ``_ahead``'s. At 270k
+    points 0.84 s against the tree's 1.35 s; confined to one core, 1.41 s against 1.2 s."""
+    measure(tri)
+    gap, sides = _ahead(tri) if carving and tri.dim == 3 else (None, None)
+    return spectrum(tri), gap, sides
+
+
+def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases) and the
+    simplices' nearest tangent planes (creases); and the planes themselves, if the triangulation
+    left them (TetGen)."""
     ensure_normals(tri)
-    return S.sample_gap(tri), S.VertexStar(tri)
+    return S.gaps_and_sides(tri, CREASE_ROUGHNESS)
 
 
 def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:

@@ -10,7 +10,7 @@ import itertools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -19,7 +19,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from printprep.errors import BackendError, InputError
 
-__all__ = ["Triangulation", "triangulate", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
+__all__ = ["Triangulation", "triangulate", "measure", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
 
 # FACET_OTHERS[d][j]: the local vertex indices of the facet opposite vertex j
 # (orientation is fixed later, geometrically, against the opposite vertex).
@@ -43,6 +43,9 @@ PERTURBATION_SEED = 20240516
 NORMAL_NEIGHBOURS = 16  # points in each tangent plane (Triangulation.normals); cube 20k, 6 seeds, points over 0.5% (creases by the nearest sample): 8: 46, 12 and 16: 17, 24: 22
 
 
+Measures = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # radius, size, flat, positive (``Triangulation``)
+
+
 @dataclass
 class Triangulation:
     """A Delaunay triangulation with its circumradii.
@@ -56,17 +59,20 @@ class Triangulation:
     scale : float, cloud units per normalised unit
     simplices : (t, dim + 1) int64
     neighbors : (t, dim + 1) int64, -1 across the convex hull
-    radius : (t,) float64, circumradius in cloud units; inf for flat simplices
-    size : (t,) float64, area or volume in cloud units
-    flat : (t,) bool
-    positive : (t,) bool, the simplex's vertices in positive order (counter-clockwise in 2D); orients
-        boundary facets without geometry (``solid.boundary_facets``)
     spacing : float, median distance from a point to its nearest neighbour, cloud units
     normals : (n, 3) float64 or None, unit normal of the plane through each point's NORMAL_NEIGHBOURS
         nearest points (principal components; unoriented); 3D only, computed beside Qhull or by
         ``ensure_normals`` (``solid.outward_normals`` orients them)
     near : (n, NORMAL_NEIGHBOURS) int32 or None, those neighbours, nearest first (the point itself)
     roughness : (n,) float32 or None, how far those neighbours are from lying in one plane (``point_normals``)
+    radius : (t,) float64, circumradius in cloud units; inf for flat simplices
+    size : (t,) float64, area or volume in cloud units
+    flat : (t,) bool
+    positive : (t,) bool, the simplex's vertices in positive order (counter-clockwise in 2D); orients
+        boundary facets without geometry (``solid.boundary_facets``)
+
+    The last four are the simplices' measures, computed by ``measure`` (``triangulate`` does unless
+    told not to).
     """
 
     dim: int
@@ -76,14 +82,31 @@ class Triangulation:
     scale: float
     simplices: np.ndarray
     neighbors: np.ndarray
-    radius: np.ndarray
-    size: np.ndarray
-    flat: np.ndarray
-    positive: np.ndarray
     spacing: float
     normals: np.ndarray | None = None
     near: np.ndarray | None = None
     roughness: np.ndarray | None = None
+    measures: Measures | None = field(default=None, repr=False)
+
+    def _measured(self) -> Measures:
+        assert self.measures is not None, "the triangulation is not measured yet (delaunay.measure)"
+        return self.measures
+
+    @property
+    def radius(self) -> np.ndarray:
+        return self._measured()[0]
+
+    @property
+    def size(self) -> np.ndarray:
+        return self._measured()[1]
+
+    @property
+    def flat(self) -> np.ndarray:
+        return self._measured()[2]
+
+    @property
+    def positive(self) -> np.ndarray:
+        return self._measured()[3]
 
     @property
     def n_simplices(self) -> int:
@@ -146,12 +169,14 @@ def triangulate(
     planar: bool,
     frame: tuple[np.ndarray, np.ndarray] | None = None,
     meanwhile: Callable[[], object] | None = None,
+    measured: bool = True,
 ) -> Triangulation:
     """Delaunay of the cloud (2D in its plane when ``planar``) with circumradii.
 
     Qhull holds one core and releases the GIL, so the point spacing (a KD-tree) and
     ``meanwhile`` (work for later, such as imports) run in a thread on the other core; the
-    thread has ended when this returns (a fork afterwards cannot copy a held lock)."""
+    thread has ended when this returns (a fork afterwards cannot copy a held lock). With
+    ``measured=False`` the circumradii are left to ``measure``."""
     centre = points.mean(axis=0)
     scale = float(np.abs(points - centre).max())
     if not np.isfinite(scale) or scale == 0:
@@ -198,9 +223,16 @@ def triangulate(
             engine = "qhull"  # chosen automatically: Qhull may still manage (it tells otherwise)
             simplices, neighbors = _qhull(coords)
         spacing_n, normals = spacing.result()
-    radius, size, flat, positive = _circumradii(coords, simplices)
-    return Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, radius * scale, size * scale**dim, flat, positive,
-                         spacing_n * scale, *(normals or (None, None, None)))
+    normal, near, roughness = normals or (None, None, None)
+    tri = Triangulation(dim, engine, coords, centre, scale, simplices, neighbors, spacing_n * scale, normal, near, roughness)
+    return measure(tri) if measured else tri
+
+
+def measure(tri: Triangulation) -> Triangulation:
+    """``tri`` with its simplices' measures: circumradii, sizes, flatness, orientation."""
+    radius, size, flat, positive = _circumradii(tri.coords, tri.simplices)
+    tri.measures = (radius * tri.scale, size * tri.scale**tri.dim, flat, positive)
+    return tri
 
 
 def delaunay_engine() -> str:

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
-from printprep.mca.delaunay import FACET_OTHERS, Triangulation, _by_chunks, facet_radius
+from printprep.mca.delaunay import FACET_OTHERS, Triangulation, _by_chunks, _facet_radius_block, facet_radius
 
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only
 # What a flip costs: a simplex's volume, but at least SLIVER_SHARE of the regular simplex's on its
@@ -39,7 +39,7 @@ SLIVER_SHARE = 1e-3
 LARGE_EDGE = 4.0
 __all__ = [
     "Dual", "dual_graph", "carve", "paper_solid", "boundary_facets", "make_manifold", "pockets", "sample_gap", "VertexStar",
-    "boundary_normals", "boundary_normals_after", "outward_normals", "crease_sides", "creases", "uncover", "drop_small_regions",
+    "boundary_normals", "boundary_normals_after", "outward_normals", "crease_sides", "gaps_and_sides", "creases", "uncover", "drop_small_regions",
 ]
 
 
@@ -66,13 +66,17 @@ class Dual:
 
 def dual_graph(tri: Triangulation) -> Dual:
     """Every facet once, with its circumradius in cloud units."""
-    nb = tri.neighbors
-    t_idx, j_idx = np.nonzero((nb > np.arange(len(nb))[:, None]) | (nb < 0))
-    facets = tri.simplices[t_idx[:, None], FACET_OTHERS[tri.dim][j_idx]]
-    radius = facet_radius(tri.coords, facets) * tri.scale
-    other = nb[t_idx, j_idx]
+    t_idx, radius, other = _by_chunks(_dual_block, np.arange(tri.n_simplices), tri)  # both cores: 0.64 -> 0.4 s at 270k
     hull = other < 0
-    return Dual(t_idx[~hull], other[~hull], radius[~hull], t_idx[hull], radius[hull], len(nb))
+    return Dual(t_idx[~hull], other[~hull], radius[~hull] * tri.scale, t_idx[hull], radius[hull] * tri.scale, tri.n_simplices)
+
+
+def _dual_block(tri: Triangulation, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(simplex, facet radius, neighbour) of the given simplices' facets toward higher-numbered neighbours or the hull."""
+    nb = tri.neighbors[tets]
+    t_loc, j = np.nonzero((nb > tets[:, None]) | (nb < 0))
+    facets = tri.simplices[tets[t_loc][:, None], FACET_OTHERS[tri.dim][j]]
+    return tets[t_loc], _facet_radius_block(tri.coords, facets), nb[t_loc, j]
 
 
 def _escape_radius(dual: Dual) -> np.ndarray:
@@ -94,19 +98,23 @@ def _escape_radius(dual: Dual) -> np.ndarray:
     rows = np.concatenate([dual.pair_a, hull_t])
     cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
     tree = minimum_spanning_tree(_adjacency(rows, cols, n + 1, weight), overwrite=True).tocoo()
-    _, parent = breadth_first_order(tree, n, directed=False)
+    order, parent = breadth_first_order(tree, n, directed=False)
     up = np.full(n + 1, np.inf)  # the facet radius on the way to the parent
     child = np.where(parent[tree.row] == tree.col, tree.row, tree.col)
-    up[child] = -tree.data
-    up[child] = np.where(up[child] >= cap, np.inf, up[child])
-    parent[n] = n
-    parent[parent < 0] = n  # not connected: cannot happen (every facet is an edge), kept safe
-    while True:  # pointer jumping: up[v] = smallest radius from v to ancestor parent[v]
-        up = np.minimum(up, up[parent])
-        nxt = parent[parent]
-        if (nxt == parent).all():
-            break
-        parent = nxt
+    up[child] = np.where(-tree.data >= cap, np.inf, -tree.data)
+    # Down the tree level by level: in breadth-first order each level is one slice, after its parents,
+    # whose positions never decrease (3,100 levels at 270k points: 0.1 s, half what pointer jumping took).
+    # (A simplex the search did not reach, which cannot happen as every facet is an edge, keeps its own facet's.)
+    position = np.empty(n + 1, np.int64)
+    position[order] = np.arange(len(order))
+    above = position[np.maximum(parent[order], 0)]  # the root (first) has none: 0
+    value = up[order]
+    start = 1
+    while start < len(order):
+        stop = int(np.searchsorted(above, start))  # the first whose parent is in this level
+        value[start:stop] = np.minimum(value[start:stop], value[above[start:stop]])
+        start = stop
+    up[order] = value
     return up[:n]
 
 
@@ -137,17 +145,21 @@ def fill_voids(dual: Dual, solid: np.ndarray, max_size: float = np.inf, size: np
     With ``max_size`` only voids up to that volume (area in 2D) are filled.
     """
     empty = ~solid
+    index = np.append(np.cumsum(empty) - 1, 0)  # the empty simplices numbered 0..k-1, the exterior k: the graph holds only them
+    k = index[-1] = int(empty.sum())
     m = empty[dual.pair_a] & empty[dual.pair_b]
-    h = empty[dual.hull_t]
-    rows = np.concatenate([dual.pair_a[m], dual.hull_t[h]])
-    cols = np.concatenate([dual.pair_b[m], np.full(int(h.sum()), dual.n)])
-    _, labels = connected_components(_adjacency(rows, cols, dual.n + 1), directed=False)
-    void = empty & (labels[: dual.n] != labels[dual.n])
+    h = dual.hull_t[empty[dual.hull_t]]
+    rows = np.concatenate([index[dual.pair_a[m]], index[h]])
+    cols = np.concatenate([index[dual.pair_b[m]], np.full(len(h), k)])
+    _, labels = connected_components(_adjacency(rows, cols, k + 1), directed=False)
+    void = labels[:k] != labels[k]  # of the empty simplices
     if np.isfinite(max_size) and void.any():
         assert size is not None
-        vol = np.bincount(labels[: dual.n][void], weights=size[void], minlength=labels.max() + 1)
-        void &= vol[labels[: dual.n]] <= max_size
-    return solid | void
+        vol = np.bincount(labels[:k][void], weights=size[empty][void], minlength=labels.max() + 1)
+        void &= vol[labels[:k]] <= max_size
+    out = solid.copy()
+    out[empty] = void
+    return out
 
 
 def solid_components(dual: Dual, solid: np.ndarray) -> tuple[int, np.ndarray]:
@@ -216,15 +228,23 @@ def _edge_keys(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
     return np.minimum(a, b) * n + np.maximum(a, b)
 
 
-def singular_edges(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(k, 2) edges used by more than two boundary faces."""
+def _half_edges(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(order, sorted keys) of the faces' half-edges (id 3 * face + k, from corner k to corner k + 1)
+    by undirected edge: one sort shared by ``singular_edges`` and ``singular_vertices``."""
     keys = _edge_keys(faces, np.roll(faces, -1, axis=1), n_vertices).ravel()
-    uniq, counts = np.unique(keys, return_counts=True)
-    bad = uniq[counts > 2]
+    order = np.argsort(keys)
+    return order, keys[order]
+
+
+def singular_edges(faces: np.ndarray, n_vertices: int, half_edges: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(k, 2) edges used by more than two boundary faces, by key (``half_edges``: ``_half_edges(faces)``)."""
+    _, ks = _half_edges(faces, n_vertices) if half_edges is None else half_edges
+    starts = np.nonzero(np.r_[True, ks[1:] != ks[:-1]])[0]
+    bad = ks[starts[np.diff(np.r_[starts, len(ks)]) > 2]]
     return np.column_stack([bad // n_vertices, bad % n_vertices])
 
 
-def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+def singular_vertices(faces: np.ndarray, n_vertices: int, half_edges: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Vertices whose incident faces form more than one fan (edge-manifold input).
 
     Each corner steps to the next corner round its vertex, in the face across its outgoing
@@ -239,9 +259,7 @@ def singular_vertices(faces: np.ndarray, n_vertices: int) -> np.ndarray:
         return np.nonzero(counts > 2)[0]
     f = len(faces)
     corners = faces.ravel()
-    keys = _edge_keys(corners, np.roll(faces, -1, axis=1).ravel(), n_vertices)
-    order = np.argsort(keys)  # half-edge id = 3 * face + k, from corner k to corner k + 1
-    ks = keys[order]
+    order, ks = _half_edges(faces, n_vertices) if half_edges is None else half_edges
     run_start = np.r_[True, ks[1:] != ks[:-1]]
     place = np.arange(len(ks)) - np.maximum.accumulate(np.where(run_start, np.arange(len(ks)), 0))
     pair = (place[:-1] % 2 == 0) & (ks[:-1] == ks[1:])  # an edge's half-edges matched two by two
@@ -432,11 +450,12 @@ def _singular(
     test (approximate there) only nominates vertices for the later local rounds."""
     n = len(tri.coords)
     faces = boundary_facets(tri, solid) if near is None else boundary_facets(tri, solid, star.tets(near))
-    verts = singular_vertices(faces, n)
+    half_edges = _half_edges(faces, n) if tri.dim == 3 and len(faces) else None
+    verts = singular_vertices(faces, n, half_edges)
     if near is not None:
         verts = verts[np.isin(verts, near)]
     if tri.dim == 3:
-        edges = singular_edges(faces, n)
+        edges = singular_edges(faces, n, half_edges)
         if near is not None and len(edges):
             edges = edges[np.isin(edges, near).any(axis=1)]
         if len(edges):
@@ -608,6 +627,21 @@ def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray
     return np.sqrt(np.min([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners], axis=0))
 
 
+def gaps_and_sides(tri: Triangulation, max_roughness: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(``sample_gap(tri)``, ``crease_sides(tri, max_roughness)``) in one pass over the simplices: both
+    start from the distances of each centroid to its vertices (270k points: 0.75 s on one core, 1.16 s apart)."""
+    assert tri.normals is not None and tri.roughness is not None
+    gap, q, side = _by_chunks(_gap_and_plane, tri.simplices, tri.coords, tri.normals, tri.roughness < max_roughness)
+    return gap * tri.scale, (q, side)
+
+
+def _gap_and_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, ...]:
+    corners = [coords[simplices[:, k]] for k in range(simplices.shape[1])]
+    centroid = sum(corners) / len(corners)
+    distance = np.column_stack([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners])
+    return (np.sqrt(distance.min(axis=1)), *_plane_of(coords, normals, flat, simplices, centroid, distance))
+
+
 def _facet_area(tri: Triangulation, tets: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Area (length in 2D) of the facet opposite local vertex ``j`` of each simplex, in cloud units."""
     return _facet_size(tri.coords[tri.simplices[tets[:, None], FACET_OTHERS[tri.dim][j]]]) * tri.scale ** (tri.dim - 1)
@@ -624,8 +658,11 @@ def _facet_size(p: np.ndarray) -> np.ndarray:
 def boundary_normals(tri: Triangulation, solid: np.ndarray, tets: np.ndarray | None = None) -> np.ndarray:
     """(n, 4) at each point, the sum of the unit outward normals of the solid's boundary faces through it,
     and how many there are; of the facets of ``tets`` only, if given (sums over parts add up)."""
+    return _normal_sums(tri, boundary_facets(tri, solid, tets))
+
+
+def _normal_sums(tri: Triangulation, faces: np.ndarray) -> np.ndarray:
     c, n = tri.coords, len(tri.coords)
-    faces = boundary_facets(tri, solid, tets)
     fn = np.cross(c[faces[:, 1]] - c[faces[:, 0]], c[faces[:, 2]] - c[faces[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
     corners = faces.ravel()
@@ -671,6 +708,12 @@ def _nearest_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, si
     corners = coords[simplices]
     centroid = corners.mean(axis=1)
     distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
+    return _plane_of(coords, normals, flat, simplices, centroid, distance)
+
+
+def _plane_of(
+    coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray, centroid: np.ndarray, distance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     good = flat[simplices]
     q = simplices[np.arange(len(simplices)), np.argmin(np.where(good | ~good.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
     return q, np.einsum("ij,ij->i", centroid - coords[q], normals[q])
