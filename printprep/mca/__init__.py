@@ -302,6 +302,7 @@ def extract(
 
     t = time.perf_counter()
     stats: dict[str, Any] = dict(extra)
+    facets: np.ndarray | None = None  # the surface, if the solid's steps found it already
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
         mask = S.carve(dual, value)
@@ -335,7 +336,11 @@ def extract(
             )
         total = float(tri.size[mask].sum())
         min_region = total * REGION_SHARE if region_threshold is None else region_threshold
-        mask, dropped = S.drop_small_regions(dual, mask, tri.size, min_region)
+        with ThreadPoolExecutor(1) as pool:  # the regions on the other core; the surface meanwhile, for when none is dropped
+            regions = pool.submit(S.drop_small_regions, dual, mask, tri.size, min_region)
+            surface = S.boundary_facets(tri, mask)
+            mask, dropped = regions.result()
+        facets = None if dropped else surface
         stats.update(simplices_flipped=flipped, simplices_uncovered=uncovered, regions_dropped=dropped)
     else:
         mask = S.paper_solid(tri, value)
@@ -347,7 +352,8 @@ def extract(
     timings["manifold"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    facets = S.boundary_facets(tri, mask)
+    if facets is None:
+        facets = S.boundary_facets(tri, mask)
     moved = _perturbed(an)
     vertices, faces = moved, facets
     if tri.dim == 2:

@@ -97,10 +97,11 @@ def _escape_radius(dual: Dual) -> np.ndarray:
     weight = -np.minimum(r, cap)  # negative and never zero (scipy drops zero weights): maximum tree
     rows = np.concatenate([dual.pair_a, hull_t])
     cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
-    tree = minimum_spanning_tree(_adjacency(rows, cols, n + 1, weight), overwrite=True).tocoo()
-    order, parent = breadth_first_order(tree, n, directed=False)
+    tree = minimum_spanning_tree(_adjacency(rows, cols, n + 1, weight), overwrite=True)
+    order, parent = breadth_first_order(tree, n, directed=False)  # (given the CSR as it is: 0.05-0.1 s less than from COO)
+    row = np.repeat(np.arange(n + 1), np.diff(tree.indptr))
+    child = np.where(parent[row] == tree.indices, row, tree.indices)
     up = np.full(n + 1, np.inf)  # the facet radius on the way to the parent
-    child = np.where(parent[tree.row] == tree.col, tree.row, tree.col)
     up[child] = np.where(-tree.data >= cap, np.inf, -tree.data)
     # Down the tree level by level: in breadth-first order each level is one slice, after its parents,
     # whose positions never decrease (3,100 levels at 270k points: 0.1 s, half what pointer jumping took).
