@@ -400,6 +400,10 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
     before, _ = S.make_manifold(an.tri, an.dual, S.carve(an.dual, alpha), alpha=alpha)
     after, removed = S.uncover(an.tri, before, depth=an.spacing, min_radius=1.5 * an.spacing, max_height=0.5 * alpha)
     assert removed > 0 and not (after & ~before).any()  # only removals
+    # no removal splits a region (drop_small_regions reuses the regions found before uncover)
+    _, was = S.solid_components(an.dual, before)
+    count, now = S.solid_components(an.dual, after)
+    assert len(set(zip(now[after].tolist(), was[after].tolist(), strict=True))) == count == len(np.unique(was[after]))
     deep = []
     for mask in (before, after):
         faces = S.boundary_facets(an.tri, mask)

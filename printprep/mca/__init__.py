@@ -328,18 +328,19 @@ def extract(
             )
             stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=an.star)
-        uncovered = 0
-        if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
-            mask, uncovered = S.uncover(
-                tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
-                max_height=UNCOVER_HEIGHT * value, normals=normals,
-            )
-        total = float(tri.size[mask].sum())
-        min_region = total * REGION_SHARE if region_threshold is None else region_threshold
-        with ThreadPoolExecutor(1) as pool:  # the regions on the other core; the surface meanwhile, for when none is dropped
-            regions = pool.submit(S.drop_small_regions, dual, mask, tri.size, min_region)
-            surface = S.boundary_facets(tri, mask)
-            mask, dropped = regions.result()
+        with ThreadPoolExecutor(1) as pool:  # the regions on the other core; uncover and the surface meanwhile
+            # (uncover's removals never split a region: see solid.uncover)
+            regions = pool.submit(S.solid_components, dual, mask)
+            uncovered = 0
+            if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
+                mask, uncovered = S.uncover(
+                    tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
+                    max_height=UNCOVER_HEIGHT * value, normals=normals,
+                )
+            surface = S.boundary_facets(tri, mask)  # for when no region is dropped, the usual case
+            total = float(tri.size[mask].sum())
+            min_region = total * REGION_SHARE if region_threshold is None else region_threshold
+            mask, dropped = S.drop_small_regions(dual, mask, tri.size, min_region, components=regions.result())
         facets = None if dropped else surface
         stats.update(simplices_flipped=flipped, simplices_uncovered=uncovered, regions_dropped=dropped)
     else:

@@ -174,13 +174,18 @@ def solid_components(dual: Dual, solid: np.ndarray) -> tuple[int, np.ndarray]:
     return int(count), np.where(solid, labels[np.maximum(index, 0)], -1)
 
 
-def drop_small_regions(dual: Dual, solid: np.ndarray, size: np.ndarray, min_size: float) -> tuple[np.ndarray, int]:
-    """Solid without the regions smaller than ``min_size``; returns (solid, regions dropped)."""
-    count, labels = solid_components(dual, solid)
+def drop_small_regions(
+    dual: Dual, solid: np.ndarray, size: np.ndarray, min_size: float, components: tuple[int, np.ndarray] | None = None
+) -> tuple[np.ndarray, int]:
+    """Solid without the regions smaller than ``min_size``; returns (solid, regions dropped).
+
+    ``components``: ``solid_components`` of a solid that this one is, less simplices whose
+    removal split no region (``uncover``'s)."""
+    count, labels = solid_components(dual, solid) if components is None else components
     if count == 0:
         return solid, 0
     vol = np.bincount(labels[solid], weights=size[solid], minlength=count)
-    small = vol < min_size
+    small = (vol < min_size) & (np.bincount(labels[solid], minlength=count) > 0)
     if not small.any():
         return solid, 0
     out = solid.copy()
@@ -801,6 +806,10 @@ def uncover(
     a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
     edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface
     p99 0.41 -> 0.33%). Returns (solid, simplices removed).
+
+    A removal never splits the solid: the apex is on no boundary face, so every simplex round
+    it is solid, and any two of the removed simplex's solid neighbours share an edge through
+    the apex, round which they stay joined (``drop_small_regions(components=...)`` relies on it).
     """
     s, nb_all = tri.simplices, tri.neighbors
     solid = solid.copy()
