@@ -8,6 +8,7 @@ is a closed, outward-oriented 2-manifold by construction.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -158,11 +159,13 @@ def _check_cloud(points: np.ndarray) -> None:
     check_memory(n)
 
 
-def _resolve_alpha(rule: str | float, tri: Any, dual: Any, spec: Spectrum, spacing: float) -> tuple[float, str, dict[str, Any]]:
+def _resolve_alpha(
+    rule: str | float, tri: Any, dual: Any, spec: Spectrum, spacing: float, meanwhile: Callable[[float], Any] | None = None
+) -> tuple[float, str, dict[str, Any]]:
     extra: dict[str, Any] = {}
     if rule == "auto":
-        choice = auto_alpha(tri, dual, spacing, spec)
-        extra = {"ladder": choice.ladder, "multiple_of_spacing": choice.multiple, "plateau": choice.plateau}
+        choice = auto_alpha(tri, dual, spacing, spec, meanwhile)
+        extra = {"ladder": choice.ladder, "multiple_of_spacing": choice.multiple, "plateau": choice.plateau, "early": choice.early}
         return choice.alpha, "auto", extra
     if rule == "median":
         return spec.median, "median", extra
@@ -294,10 +297,12 @@ def extract(
 
     t = time.perf_counter()
     say("choosing alpha")
-    value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing)
     if solid_rule and tri.dim == 3 and an.gap is None:  # analysed without carving in mind
         an.gap, an.sides = _ahead(tri)
-    gap = an.gap
+    # the pockets of the alpha auto's plateau proposes are carved while its regions are counted
+    early = functools.partial(_pocket_step, an) if solid_rule and rule == "auto" and tri.dim == 3 else None
+    value, rule_name, extra = _resolve_alpha(rule, tri, dual, spec, an.spacing, early)
+    proposed = extra.pop("early", None)
     timings["alpha"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -305,18 +310,13 @@ def extract(
     facets: np.ndarray | None = None  # the surface, if the solid's steps found it already
     if solid_rule:
         say("carving the solid and resolving singular edges and vertices")
+        dense = rule_name == "auto" and tri.dim == 3 and _dense(an, value)  # (a planar cloud samples an area)
         mask = S.carve(dual, value)
-        dense = rule_name == "auto" and tri.dim == 3 and value <= DENSE_MULTIPLE * an.spacing  # (a planar cloud samples an area)
         normals = None
         if dense:
-            rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < value]
-            with ThreadPoolExecutor(1) as pool:  # on the other core meanwhile: the carved solid's boundary normals, the star
-                carved_normals = pool.submit(S.boundary_normals, tri, mask)
-                vertex_star = pool.submit(S.VertexStar, tri) if an.star is None else None
-                pocket = S.pockets(tri, dual, value, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=gap)
-                sums = carved_normals.result()
-                if vertex_star is not None:
-                    an.star = vertex_star.result()
+            step = proposed[1] if proposed is not None and proposed[0] == value else _pocket_step(an, value)
+            assert step is not None
+            pocket, sums = step
             carved, mask = mask, mask & ~pocket
             # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
             sums = S.boundary_normals_after(tri, sums, carved, mask)
@@ -324,7 +324,7 @@ def extract(
             normals = S.outward_normals(tri, sums)
             mask, creased = S.creases(
                 tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing, max_roughness=CREASE_ROUGHNESS,
-                gap=gap, sides=an.sides,
+                gap=an.gap, sides=an.sides,
             )
             stats["simplices_in_creases"] = creased
         mask, flipped = S.make_manifold(tri, dual, mask, alpha=value, carved=True, star=an.star)
@@ -402,6 +402,26 @@ def extract(
         stats=stats,
         warnings=warnings,
     )
+
+
+def _dense(an: Analysis, alpha: float) -> bool:
+    return alpha <= DENSE_MULTIPLE * an.spacing
+
+
+def _pocket_step(an: Analysis, alpha: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(pockets, the carved solid's boundary normals) of a dense cloud at ``alpha``; None for a sparse one.
+    The normals and the vertex star (``an.star``) are built on the other core while the pockets are carved."""
+    if not _dense(an, alpha):
+        return None
+    tri = an.tri
+    rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < alpha]
+    with ThreadPoolExecutor(1) as pool:
+        carved_normals = pool.submit(S.boundary_normals, tri, S.carve(an.dual, alpha))
+        vertex_star = pool.submit(S.VertexStar, tri) if an.star is None else None
+        pocket = S.pockets(tri, an.dual, alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=an.gap)
+        if vertex_star is not None:
+            an.star = vertex_star.result()
+        return pocket, carved_normals.result()
 
 
 def _beside_tree(tri: Any, carving: bool) -> tuple[Spectrum, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:

@@ -16,6 +16,8 @@ auto          the solid rule: see ``auto_alpha``
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -133,9 +135,12 @@ class AutoChoice:
     spacing: float
     ladder: list[dict[str, Any]]
     plateau: bool
+    early: tuple[float, Any] | None = None  # (alpha, what ``meanwhile`` gave for it), see ``auto_alpha``
 
 
-def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -> AutoChoice:
+def auto_alpha(
+    tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum, meanwhile: Callable[[float], Any] | None = None
+) -> AutoChoice:
     """The smallest alpha whose carved solid has stopped growing.
 
     For a surface sample, carving from outside with a small alpha leaks through the
@@ -148,6 +153,10 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
     leaked, alpha is brought down to where the carving seals (``_sealing_alpha``): a rung
     over-shoots it by up to half a spacing, which bridges more (Spot 20k, seed 7: sealed at
     4.6 spacings against the rung's 5.0, surface 99th percentile 0.38% against 0.47%).
+
+    ``meanwhile(alpha)``: work for the alpha a plateau proposes, run on this thread while the
+    regions are counted on another (270k points: the regions' 0.19 s hidden); the last call's
+    alpha and result are in ``AutoChoice.early``, for the caller to use if that alpha was chosen.
     """
     ladder: list[dict[str, Any]] = []
     alphas = [m * spacing for m in AUTO_LADDER if m * spacing < spec.max] + [spec.max]  # the top seals anything
@@ -169,17 +178,20 @@ def auto_alpha(tri: Triangulation, dual: Dual, spacing: float, spec: Spectrum) -
                     sealed = _sealing_alpha(tri, dual, rows[-3], a0, (1 - PLATEAU_TOLERANCE) * v1)
                 # one components pass, on the smallest of the solids; the larger ones grow from it
                 smallest = carve(dual, sealed) if sealed < a0 else solids[-2]
-                regions = _Regions(tri, dual, smallest)
+                with ThreadPoolExecutor(1) as pool:
+                    counting = pool.submit(_Regions, tri, dual, smallest)
+                    early = (sealed, meanwhile(sealed)) if meanwhile is not None else None  # sealed: the likely choice
+                    regions = counting.result()
                 r1 = regions.of(solids[-1])
                 ladder[-1]["regions"] = r1
                 if sealed < a0 and regions.count() == r1:
                     ladder.append({"alpha": sealed, "multiple": sealed / spacing, "volume": float(tri.size[smallest].sum()),
                                    "regions": r1, "sealing": True})
-                    return AutoChoice(sealed, sealed / spacing, spacing, ladder, True)
+                    return AutoChoice(sealed, sealed / spacing, spacing, ladder, True, early)
                 r0 = regions.of(solids[-2])
                 ladder[-2]["regions"] = r0
                 if r0 == r1:
-                    return AutoChoice(a0, a0 / spacing, spacing, ladder, True)
+                    return AutoChoice(a0, a0 / spacing, spacing, ladder, True, early)
         solids = solids[-2:]
     # No plateau: the largest multiple of the spacing that holds a solid; the spectrum's
     # top (about the convex hull) only when no multiple does (a handful of points).
