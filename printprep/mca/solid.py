@@ -294,14 +294,32 @@ class VertexStar:
         # a vertex-by-simplex CSR matrix: scipy's counting sort, 4x faster than argsort here
         table = coo_matrix((np.ones(len(flat), np.int8), (flat, owner)), shape=(len(tri.coords), tri.n_simplices)).tocsr()
         self.order, self.ptr = table.indices.astype(np.int64), table.indptr.astype(np.int64)
+        self._hull: np.ndarray | None = None
 
-    def tets(self, vertices: np.ndarray) -> np.ndarray:
+    def _around(self, vertices: np.ndarray) -> np.ndarray:
         start, stop = self.ptr[vertices], self.ptr[vertices + 1]
         lengths = stop - start
         if lengths.sum() == 0:
             return np.zeros(0, np.int64)
         idx = np.repeat(start - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths) + np.arange(lengths.sum())
-        return np.unique(self.order[idx])
+        return self.order[idx]
+
+    def tets(self, vertices: np.ndarray) -> np.ndarray:
+        return np.unique(self._around(vertices))
+
+    def count(self, vertices: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(len(vertices),) how many simplices round each vertex ``mask`` holds."""
+        lengths = self.ptr[vertices + 1] - self.ptr[vertices]
+        inside = mask[self._around(vertices)]
+        return np.add.reduceat(inside, np.r_[0, np.cumsum(lengths)[:-1]]) * (lengths > 0) if len(inside) else np.zeros(len(vertices), np.int64)
+
+    def on_hull(self, tri: Triangulation) -> np.ndarray:
+        """(n,) the points on the convex hull (on a facet with no simplex beyond), found once."""
+        if self._hull is None:
+            t, j = np.nonzero(tri.neighbors < 0)
+            self._hull = np.zeros(len(tri.coords), bool)
+            self._hull[tri.simplices[t[:, None], FACET_OTHERS[tri.dim][j]].ravel()] = True
+        return self._hull
 
 
 def _incidence(tri: Triangulation, elements: np.ndarray, star: VertexStar) -> tuple[np.ndarray, np.ndarray]:
@@ -398,7 +416,13 @@ def _flip_around(
     if mode == "min":
         cost_carve = np.where(np.bincount(e_of, weights=undo & solid[t_of], minlength=k) > 0, np.inf, cost_carve)
         cost_fill = np.where(np.bincount(e_of, weights=undo & ~solid[t_of], minlength=k) > 0, np.inf, cost_fill)
-    fill = np.zeros(k, bool) if mode in ("carve", "remove") else cost_fill < cost_carve
+    if mode in ("carve", "remove"):
+        fill = np.zeros(k, bool)
+    else:  # the option that takes fewer samples off the surface; of those, the cheaper
+        lost_carve, lost_fill = _samples_lost(tri, solid, star, t_of, e_of, ~keep[group] & (solid[t_of] | ~tri.flat[t_of]), k)
+        fill = np.isfinite(cost_fill) & (
+            ~np.isfinite(cost_carve) | (lost_fill < lost_carve) | ((lost_fill == lost_carve) & (cost_fill < cost_carve))
+        )
     single_solid_run = tot_solid - big_solid == 0  # carving would change nothing
     if mode in ("min", "free"):  # where only one side can act, it acts
         fill |= single_solid_run & np.isfinite(cost_fill)
@@ -416,6 +440,37 @@ def _flip_around(
     out = solid.copy()
     out[t_of[change]] = ~solid[t_of[change]]
     return out
+
+
+def _samples_lost(
+    tri: Triangulation, solid: np.ndarray, star: VertexStar, t_of: np.ndarray, e_of: np.ndarray, changing: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(k,) (by carving, by filling) at each element: how many points would leave the surface.
+
+    Carving the solid runs that are not kept can leave a vertex with no solid simplex (cut off,
+    outside the part); filling the empty runs, one with no empty simplex (buried). Of the 20 mm
+    cube's 15 points farther than 0.5% of the diagonal (20k points, 6 seeds), make_manifold had
+    cut off 6 and buried 2. Preferring the option that loses fewer: 14 points, surface p99
+    0.31-0.36% -> 0.31-0.33% (with noise 0.33 -> 0.31%), Spot unchanged (0 points, p99 0.10-0.12%),
+    the real scans face for face the same. The 6 cut-off points remain: they are lost later, when
+    an edge and a vertex fix undo each other until the last-resort removal (LATE_ROUND) takes the
+    vertex off the surface. ``changing``: the pairs (t_of, e_of) whose simplex the option of its
+    state would flip."""
+    for_state = []
+    d1 = tri.simplices.shape[1]
+    for state in (True, False):
+        m = changing & (solid[t_of] == state)
+        t, e = t_of[m], e_of[m]
+        vert = tri.simplices[t].ravel()
+        elem = np.repeat(e, d1)
+        key, count = np.unique(elem * len(tri.coords) + vert, return_counts=True)
+        v = key % len(tri.coords)
+        have = star.count(v, solid if state else ~solid)
+        gone = count == have
+        if not state:  # a point on the convex hull always keeps the outside
+            gone &= ~star.on_hull(tri)[v]
+        for_state.append(np.bincount(key[gone] // len(tri.coords), minlength=k))
+    return for_state[0], for_state[1]
 
 
 def _longest_edge(tri: Triangulation, tets: np.ndarray) -> np.ndarray:
