@@ -290,12 +290,21 @@ def test_no_creases_in_a_coarse_cloud() -> None:
         assert res.mesh.volume == pytest.approx(ConvexHull(pts).volume, rel=1e-4)  # the points move by 1e-6 (PERTURBATION)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 3 of 20k samples at the letters' corners and the cube's edges lie 0.55-0.71% "
-                   "of the diagonal from the surface")
+@pytest.mark.xfail(strict=True, reason="known gap: 2 of 20k samples next to the cube's edges lie 0.54-0.71% of the diagonal "
+                   "from the surface, cut off by make_manifold's last resort")
 def test_auto_cube_every_point_near_surface() -> None:
     from printprep.analysis.deviation import point_mesh_distance
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
+
+
+def test_auto_cube_with_noise_every_point_near_surface() -> None:
+    """With noise every point is within 0.5% of the diagonal (measured 0.39%): the points buried in the letters'
+    corners are uncovered by the tangent planes of the simplex's vertices (solid.uncover; without: 3 points, up to 1.07%)."""
+    from printprep.analysis.deviation import point_mesh_distance
+
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, noise=0.0002)
     assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
 
 

@@ -335,7 +335,7 @@ def extract(
             if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
                 mask, uncovered = S.uncover(
                     tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
-                    max_height=UNCOVER_HEIGHT * value, normals=normals,
+                    max_height=UNCOVER_HEIGHT * value, normals=normals, max_roughness=CREASE_ROUGHNESS,
                 )
             surface = S.boundary_facets(tri, mask)  # for when no region is dropped, the usual case
             total = float(tri.size[mask].sum())

@@ -845,7 +845,7 @@ def _ray_hits(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) 
 # -- uncovering buried points ---------------------------------------------
 def uncover(
     tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000,
-    normals: tuple[np.ndarray, np.ndarray] | None = None,
+    normals: tuple[np.ndarray, np.ndarray] | None = None, max_roughness: float = np.inf,
 ) -> tuple[np.ndarray, int]:
     """Remove the boundary simplices that bridge over points lying under the surface.
 
@@ -860,7 +860,14 @@ def uncover(
     the apex must also lie under the facet along its own normal: a sample on a face next to
     a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
     edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface
-    p99 0.41 -> 0.33%). Returns (solid, simplices removed).
+    p99 0.41 -> 0.33%). An apex whose neighbourhood is not flat (``tri.roughness`` at least
+    ``max_roughness``: within two spacings of an edge or corner) has no normal of its own to go by;
+    it is exposed when the simplex's centroid lies above the (outward) tangent plane of one of its
+    vertices. That finds the points buried in the corners of the cube's engraved letters: points
+    farther than 0.5% of the diagonal from the surface 14 -> 5 (20k, 6 seeds), 5 -> 0 with noise,
+    4 -> 0 at 50k, 3 -> 1 at 100k; surface p99 0.31-0.33% -> 0.31-0.36%; Spot unchanged. (Without
+    the plane test, rough apexes exposed at convex edges too: p99 up to 0.38%.) Returns (solid,
+    simplices removed).
 
     A removal never splits the solid: the apex is on no boundary face, so every simplex round
     it is solid, and any two of the removed simplex's solid neighbours share an edge through
@@ -888,8 +895,16 @@ def uncover(
         deep = (height > lo) & (height <= hi)
         cand, height = cand[deep], height[deep]
         if normals is not None:
+            assert tri.roughness is not None
             apex = s[cand, j[deep]]
             under = normals[1][apex] & _ray_hits(tri.coords[apex], normals[0][apex], facet[deep])
+            # a rough apex (at a corner its neighbours span three faces: its normal is none of theirs) instead
+            # when the simplex lies outside a tangent plane of one of its vertices, as in a groove's corner
+            # (at a convex edge or corner it lies inside them all)
+            rough = tri.roughness[apex] >= max_roughness
+            corners = s[cand[rough]]
+            rise = np.einsum("tkj,tkj->tk", tri.coords[corners].mean(axis=1)[:, None] - tri.coords[corners], normals[0][corners])
+            under[rough] |= (normals[1][corners] & (rise > 0)).any(axis=1)
             cand, height = cand[under], height[under]
         if len(cand) == 0:
             break
