@@ -264,3 +264,12 @@ def test_deviation_ignores_vertices_no_face_uses() -> None:
     mesh = Mesh(stray, np.asarray(box.faces), "box")
     d = point_mesh_distance(mesh, np.array([[20.0, 0.0, 0.0], [5.0, 1.0, 1.0]]))
     np.testing.assert_allclose(d, [15.0, 0.0], atol=1e-12)
+
+
+def test_deviation_of_no_points_is_empty() -> None:
+    from printprep.analysis.deviation import point_mesh_distance
+    from printprep.mesh import Mesh
+
+    box = trimesh.creation.box(extents=(10, 10, 10))
+    d = point_mesh_distance(Mesh(box.vertices, np.asarray(box.faces), "box"), np.zeros((0, 3)))
+    assert d.shape == (0,)

@@ -290,12 +290,20 @@ def test_no_creases_in_a_coarse_cloud() -> None:
         assert res.mesh.volume == pytest.approx(ConvexHull(pts).volume, rel=1e-4)  # the points move by 1e-6 (PERTURBATION)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 2 of 20k samples next to the cube's edges lie 0.54-0.71% of the diagonal "
-                   "from the surface, cut off by make_manifold's last resort")
 def test_auto_cube_every_point_near_surface() -> None:
+    """Every one of the 20k points within 0.5% of the diagonal (measured 0.49%; 0.71% while make_manifold's
+    last resort took vertices off the surface)."""
     from printprep.analysis.deviation import point_mesh_distance
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
+    assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k samples (seed 2) next to an edge lies 0.59% of the diagonal from the surface")
+def test_auto_cube_every_point_near_surface_seed_2() -> None:
+    from printprep.analysis.deviation import point_mesh_distance
+
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, seed=2)
     assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
 
 

@@ -69,7 +69,9 @@ def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEI
     through, most of them for a mesh printprep made) takes that distance: the true one is
     between 0 and it. Only the others are measured against triangles."""
     v, f = mesh.vertices, mesh.faces
-    points = np.asarray(points, dtype=float)
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(points) == 0:
+        return np.zeros(0)
     used = np.arange(len(v))
     if len(f):  # a vertex no face uses is not on the surface
         on = np.zeros(len(v), bool)

@@ -350,7 +350,13 @@ def _flip_around(
     (connected through facets that hold the element). Either every solid run but the
     largest is carved away, or every empty run but the largest is filled, whichever
     changes less volume (each simplex counting at least a share of the regular simplex on its longest
-    edge, see SLIVER_SHARE); the exterior counts as an empty run of infinite volume.
+    edge, see SLIVER_SHARE); the exterior counts as an empty run of infinite volume. Before volume,
+    the option taking fewer points off the surface (``_samples_lost``), and the one flipping no
+    simplex back and forth again. ``flipped``: how often each simplex has changed so far.
+
+    Measured on the 20 mm cube (20k points, 6 seeds; points farther than 0.5% of the diagonal,
+    after uncover's rough apexes): 5 -> 3 with the back-and-forth rule, -> 1 with the narrower last
+    resort; 100k 1 (0.501%); with noise and at 50k none; Spot, 14 seeds, unchanged (none).
     """
     t_of, e_of = _incidence(tri, elements, star)
     # Fix only elements that share no simplex with a lower-numbered one this round:
@@ -368,7 +374,7 @@ def _flip_around(
     key = e_of * n_t + t_of
     order = np.argsort(key)
     key_sorted = key[order]
-    rows, cols = [], []
+    rows, cols, across = [], [], []
     elem_vertices = elements[e_of][:, None] if elements.ndim == 1 else elements[e_of]
     # holds[:, j]: the facet opposite local vertex j contains the element
     holds = ~(tri.simplices[t_of][:, :, None] == elem_vertices[:, None, :]).any(axis=2)
@@ -378,9 +384,10 @@ def _flip_around(
         k2 = e_of * n_t + np.maximum(nb, 0)
         pos = np.searchsorted(key_sorted, k2).clip(max=len(key_sorted) - 1)
         ok &= key_sorted[pos] == k2
-        ok &= solid[t_of] == solid[np.maximum(nb, 0)]
-        rows.append(np.nonzero(ok)[0])
-        cols.append(order[pos[ok]])
+        same = ok & (solid[t_of] == solid[np.maximum(nb, 0)])
+        rows.append(np.nonzero(same)[0])
+        cols.append(order[pos[same]])
+        across.append((np.nonzero(ok & ~same)[0], order[pos[ok & ~same]]))  # (solid, empty) or (empty, solid) pairs
     m = len(t_of)
     r, c = np.concatenate(rows), np.concatenate(cols)
     _, group = connected_components(coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(m, m)).tocsr(), directed=False)
@@ -412,7 +419,7 @@ def _flip_around(
         keep[cand[first]] = True
     cost_carve = tot_solid - big_solid
     # hysteresis: an option that would undo an earlier flip is never the cheaper one
-    undo = ~keep[group] & flipped[t_of]
+    undo = ~keep[group] & (flipped[t_of] > 0)
     if mode == "min":
         cost_carve = np.where(np.bincount(e_of, weights=undo & solid[t_of], minlength=k) > 0, np.inf, cost_carve)
         cost_fill = np.where(np.bincount(e_of, weights=undo & ~solid[t_of], minlength=k) > 0, np.inf, cost_fill)
@@ -423,6 +430,13 @@ def _flip_around(
         fill = np.isfinite(cost_fill) & (
             ~np.isfinite(cost_carve) | (lost_fill < lost_carve) | ((lost_fill == lost_carve) & (cost_fill < cost_carve))
         )
+        # An option that would flip a simplex already flipped twice (back and forth: two fixes undoing
+        # each other, an edge's carving and a vertex's filling) loses to one that would not. Without
+        # it, such a pair alternates until LATE_ROUND and the last resort takes a point off the surface.
+        again = ~keep[group] & (flipped[t_of] >= 2)
+        again_carve = np.bincount(e_of, weights=again & solid[t_of], minlength=k) > 0
+        again_fill = np.bincount(e_of, weights=again & ~solid[t_of] & ~tri.flat[t_of], minlength=k) > 0
+        fill = np.where(again_carve & ~again_fill & (n_inf < 2), True, np.where(again_fill & ~again_carve, False, fill))
     single_solid_run = tot_solid - big_solid == 0  # carving would change nothing
     if mode in ("min", "free"):  # where only one side can act, it acts
         fill |= single_solid_run & np.isfinite(cost_fill)
@@ -432,7 +446,14 @@ def _flip_around(
         fill |= single_solid_run & (cost_fill <= np.maximum(fill_limit, tot_solid)) & ~refill
     change = ~keep[group] & np.where(solid[t_of], ~fill[e_of], fill[e_of])
     if mode == "remove":  # last resort: take the element off the surface, sparing large simplices
-        change |= solid[t_of] & ~fill[e_of] & (longest <= large_edge)
+        # Where the element has empty runs besides the one kept, only the solid simplices next to them
+        # go: the empty runs join round the element, which stays on the surface (taking every solid
+        # simplex round a vertex took its point off the surface, up to 0.7% of the diagonal on the cube).
+        i, o = (np.concatenate(c) for c in zip(*across, strict=True))
+        toward = np.zeros(len(t_of), bool)
+        toward[i[solid[t_of[i]] & ~keep[group[o]]]] = True
+        some = np.bincount(e_of, weights=toward, minlength=k) > 0
+        change |= solid[t_of] & ~fill[e_of] & (longest <= large_edge) & (toward | ~some[e_of])
     if mode == "purge":  # when even that changed nothing
         change = solid[t_of].copy()
     change &= solid[t_of] | ~tri.flat[t_of]  # a flat simplex is never filled: it would be shed again
@@ -548,7 +569,7 @@ def make_manifold(
     start = solid
     star = VertexStar(tri) if star is None else star
     rounds = 0
-    flipped = np.zeros(tri.n_simplices, bool)
+    flipped = np.zeros(tri.n_simplices, np.int32)  # how often each simplex changed
     late_filled = np.zeros(tri.n_simplices, bool)
     solid = _shed_flat(tri, solid)
     if not carved:  # a carved solid has no voids: every empty simplex was reached from outside
@@ -578,7 +599,7 @@ def make_manifold(
         near_bad = np.unique(bad.ravel())
         new = _shed_flat(tri, new, star.tets(near_bad))
         changed = np.nonzero(new != solid)[0]
-        flipped[changed] = True
+        flipped[changed] += 1
         if late:
             late_filled |= new & ~solid
         near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
