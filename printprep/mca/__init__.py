@@ -245,7 +245,9 @@ def analyse(
 
 def uses_solid(alpha: str | float, solid: bool | None) -> bool:
     """Whether ``extract`` builds the solid: asked for, or by default for alpha 'auto'."""
-    return (parse_alpha(alpha) == "auto" if isinstance(alpha, str) else False) if solid is None else solid
+    if solid is not None:
+        return solid
+    return isinstance(alpha, str) and parse_alpha(alpha) == "auto"
 
 
 def mesh_cloud(
