@@ -473,10 +473,10 @@ def _samples_lost(
     cube's 15 points farther than 0.5% of the diagonal (20k points, 6 seeds), make_manifold had
     cut off 6 and buried 2. Preferring the option that loses fewer: 14 points, surface p99
     0.31-0.36% -> 0.31-0.33% (with noise 0.33 -> 0.31%), Spot unchanged (0 points, p99 0.10-0.12%),
-    the real scans face for face the same. The 6 cut-off points remain: they are lost later, when
-    an edge and a vertex fix undo each other until the last-resort removal (LATE_ROUND) takes the
-    vertex off the surface. ``changing``: the pairs (t_of, e_of) whose simplex the option of its
-    state would flip."""
+    the real scans face for face the same. The cut-off points were mostly lost later, when an edge
+    and a vertex fix undid each other until the last resort (LATE_ROUND) took the vertex off the
+    surface: see ``_flip_around``. ``changing``: the pairs (t_of, e_of) whose simplex the option of
+    its state would flip."""
     for_state = []
     d1 = tri.simplices.shape[1]
     for state in (True, False):
@@ -711,7 +711,7 @@ def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray
 
 def gaps_and_sides(tri: Triangulation, max_roughness: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """(``sample_gap(tri)``, ``crease_sides(tri, max_roughness)``) in one pass over the simplices: both
-    start from the distances of each centroid to its vertices (270k points: 0.75 s on one core, 1.16 s apart)."""
+    start from the distances of each centroid to its vertices (270k points: 0.37 s against 0.51 s apart)."""
     assert tri.normals is not None and tri.roughness is not None
     gap, q, side = _by_chunks(_gap_and_plane, tri.simplices, tri.coords, tri.normals, tri.roughness < max_roughness)
     return gap * tri.scale, (q, side)
