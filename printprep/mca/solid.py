@@ -477,21 +477,17 @@ def _samples_lost(
     and a vertex fix undid each other until the last resort (LATE_ROUND) took the vertex off the
     surface: see ``_flip_around``. ``changing``: the pairs (t_of, e_of) whose simplex the option of
     its state would flip."""
-    for_state = []
-    d1 = tri.simplices.shape[1]
+    n, d1 = len(tri.coords), tri.simplices.shape[1]
+    lost = []
     for state in (True, False):
         m = changing & (solid[t_of] == state)
-        t, e = t_of[m], e_of[m]
-        vert = tri.simplices[t].ravel()
-        elem = np.repeat(e, d1)
-        key, count = np.unique(elem * len(tri.coords) + vert, return_counts=True)
-        v = key % len(tri.coords)
-        have = star.count(v, solid if state else ~solid)
-        gone = count == have
+        key, count = np.unique(np.repeat(e_of[m], d1) * n + tri.simplices[t_of[m]].ravel(), return_counts=True)  # (element, vertex)
+        v = key % n
+        gone = count == star.count(v, solid if state else ~solid)
         if not state:  # a point on the convex hull always keeps the outside
             gone &= ~star.on_hull(tri)[v]
-        for_state.append(np.bincount(key[gone] // len(tri.coords), minlength=k))
-    return for_state[0], for_state[1]
+        lost.append(np.bincount(key[gone] // n, minlength=k))
+    return lost[0], lost[1]
 
 
 def _longest_edge(tri: Triangulation, tets: np.ndarray) -> np.ndarray:
@@ -703,10 +699,15 @@ def sample_gap(tri: Triangulation, tets: np.ndarray | None = None) -> np.ndarray
     return _by_chunks(_centroid_to_vertex, simplices, tri.coords) * tri.scale  # type: ignore[no-any-return]
 
 
-def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+def _centroid_distances(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroids (t, dim), squared distances from each centroid to its vertices (t, dim + 1))."""
     corners = [coords[simplices[:, k]] for k in range(simplices.shape[1])]
     centroid = sum(corners) / len(corners)
-    return np.sqrt(np.min([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners], axis=0))
+    return centroid, np.column_stack([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners])
+
+
+def _centroid_to_vertex(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    return np.sqrt(_centroid_distances(coords, simplices)[1].min(axis=1))
 
 
 def gaps_and_sides(tri: Triangulation, max_roughness: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
@@ -718,9 +719,7 @@ def gaps_and_sides(tri: Triangulation, max_roughness: float) -> tuple[np.ndarray
 
 
 def _gap_and_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, ...]:
-    corners = [coords[simplices[:, k]] for k in range(simplices.shape[1])]
-    centroid = sum(corners) / len(corners)
-    distance = np.column_stack([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners])
+    centroid, distance = _centroid_distances(coords, simplices)
     return (np.sqrt(distance.min(axis=1)), *_plane_of(coords, normals, flat, simplices, centroid, distance))
 
 
@@ -787,10 +786,7 @@ def crease_sides(tri: Triangulation, max_roughness: float, tets: np.ndarray | No
 
 
 def _nearest_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    corners = coords[simplices]
-    centroid = corners.mean(axis=1)
-    distance = np.einsum("tkj,tkj->tk", corners - centroid[:, None], corners - centroid[:, None])
-    return _plane_of(coords, normals, flat, simplices, centroid, distance)
+    return _plane_of(coords, normals, flat, simplices, *_centroid_distances(coords, simplices))
 
 
 def _plane_of(
