@@ -53,10 +53,11 @@ def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
     import os
 
     os.environ["PRINTPREP_DELAUNAY"] = engine
-    from printprep import no_huge_pages
+    from printprep import keep_freed_memory, no_huge_pages
     from printprep.pipeline import Job, run_job
 
     no_huge_pages()  # as the CLI does
+    keep_freed_memory()
     from printprep.profiles import load_profile
 
     out = RESULTS / "run"

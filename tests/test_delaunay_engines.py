@@ -135,3 +135,17 @@ def test_no_huge_pages_turns_numpys_madvise_off_unless_the_user_chose(monkeypatc
         assert multiarray._get_madvise_hugepage() is False
     finally:
         multiarray._set_madvise_hugepage(before)
+
+
+def test_keep_freed_memory_applies_on_glibc_unless_the_user_tuned_malloc(monkeypatch: pytest.MonkeyPatch) -> None:
+    import platform
+
+    from printprep import keep_freed_memory
+
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "2")
+    assert keep_freed_memory() is False  # the user's own malloc settings stand
+    monkeypatch.delenv("MALLOC_ARENA_MAX")
+    for key in [k for k in __import__("os").environ if k.startswith("MALLOC_") or k == "GLIBC_TUNABLES"]:
+        monkeypatch.delenv(key)
+    on_glibc = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+    assert keep_freed_memory() is on_glibc

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from printprep import __version__, library_versions, no_huge_pages
+from printprep import __version__, keep_freed_memory, library_versions, no_huge_pages
 
 app = typer.Typer(
     name="printprep",
@@ -48,4 +48,5 @@ def main() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     no_huge_pages()
+    keep_freed_memory()
     app()
