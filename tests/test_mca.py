@@ -406,6 +406,31 @@ def test_carving_by_escape_radius_equals_components(name: str) -> None:
         np.testing.assert_array_equal(carve(an.dual, alpha), _carve_by_components(an.dual, alpha))
 
 
+@pytest.mark.parametrize("name", ["c3d_spot.obj", "trimesh_20mm-xyz-cube.stl"])
+def test_escape_radii_found_for_a_range_of_alphas_are_exact_in_it(name: str) -> None:
+    """Auto's escape radii, found for [2, 8] spacings only (facets outside the range left out or
+    contracted), carve as a components pass does at every alpha in the range, without a second
+    search; and read as the full radii clamped to the range."""
+    from printprep.mca import AUTO_ESCAPE
+    from printprep.mca.solid import Dual, carve
+
+    pts, _ = surface_sample(name, 5_000)
+    an = analyse(pts)  # carving for auto
+    lo, hi = AUTO_ESCAPE[0] * an.spacing, AUTO_ESCAPE[1] * an.spacing
+    ranged = an.dual.escape(lo, hi)
+    for alpha in np.linspace(lo, hi, 25):
+        np.testing.assert_array_equal(carve(an.dual, alpha), _carve_by_components(an.dual, alpha))
+    assert an.dual.escape(lo, hi) is ranged  # no search for all alphas was needed
+    d = an.dual
+    full = Dual(d.pair_a, d.pair_b, d.pair_r, d.hull_t, d.hull_r, d.n).escape()
+    assert (full < lo).any() and (full > hi).any()  # the range cut something off at both ends
+    np.testing.assert_array_equal(ranged, np.where(full <= lo, lo, np.where(full > hi, np.inf, full)))
+    # an alpha outside the range: found again for every alpha, and still exact
+    alpha = 0.5 * lo
+    np.testing.assert_array_equal(carve(an.dual, alpha), _carve_by_components(an.dual, alpha))
+    np.testing.assert_array_equal(an.dual.escape(), full)
+
+
 def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
     """Tent removals: fewer points deep inside, and the surface still a closed 2-manifold."""
     from printprep.analysis.deviation import point_mesh_distance

@@ -61,7 +61,7 @@ def mesh(
     points, thin = prepare_points(c.points, max_points=max_points, voxel=voxel)
     factor = to_mm_factor(units.value)
     with Status(quiet) as status:
-        an = analyse(points, progress=status, carving=uses_solid(alpha, solid))
+        an = analyse(points, progress=status, carving=uses_solid(alpha, solid), alpha=alpha)
         res = extract(an, alpha=alpha, solid=solid, hole_threshold=hole_threshold, region_threshold=region_threshold,
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)

@@ -21,6 +21,7 @@ from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
 from printprep.mca import solid as S
 from printprep.mca.alpha import (
+    AUTO_LADDER,
     Spectrum,
     auto_alpha,
     critical_all_points,
@@ -58,6 +59,10 @@ UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 
 # cube 0.589%, 93; with 2.25 and 2.75 added (0.04 s at 270k): 14, 0.559%, 75; every quarter spacing: 14, 0.549%,
 # 67 (0.15 s); rungs under 2 spacings: no better. Depth 1 or mouth 0.5: worse; depth 2 or mouth 2: the same.
 POCKET_RUNGS = (2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5)
+# the alphas (multiples of the spacing) auto compares on a dense cloud: its ladder from the lowest rung
+# to the one above the densest (DENSE_MULTIPLE) and its pockets' rungs; a sparser cloud's ladder
+# climbs beyond, where the escape radii are found again for every alpha
+AUTO_ESCAPE = (min(AUTO_LADDER[0], POCKET_RUNGS[0]), 8.0)
 POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0
 # Creases (solid.creases), for the dense clouds after pockets: a simplex within CREASE_REACH point spacings of a
 # sample whose centroid lies more than CREASE_CLEARANCE spacings outside the tangent plane of its vertex nearest
@@ -209,6 +214,7 @@ def analyse(
     progress: Progress | None = None,
     meanwhile: Callable[[], object] | None = None,
     carving: bool = True,
+    alpha: str | float = "auto",
 ) -> Analysis:
     """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3).
 
@@ -216,7 +222,9 @@ def analyse(
     the solid rules will carve (``uses_solid``), so the widest passages to the outside
     (``Dual.escape``, a spanning tree on this core) are found now, while the other core
     measures the simplices and builds ``Analysis.gap`` and ``sides``; otherwise the passages
-    are found when first carved."""
+    are found when first carved. ``alpha``: the rule ``extract`` will be given; the passages are
+    found for the alphas it compares only (auto's: AUTO_ESCAPE; a number: itself), and for
+    every alpha when another is carved later."""
     say = progress or (lambda _: None)
     points = np.ascontiguousarray(points, dtype=np.float64)
     if not np.isfinite(points).all():
@@ -236,7 +244,13 @@ def analyse(
     with ThreadPoolExecutor(1) as pool:  # the spanning tree holds this core; the rest goes to the other
         beside = pool.submit(_beside_tree, tri, carving)
         if carving:
-            _ = dual.escape  # computed and kept
+            rule = parse_alpha(alpha) if isinstance(alpha, str) else float(alpha)
+            if rule == "auto":
+                dual.prepare_escape(AUTO_ESCAPE[0] * tri.spacing, AUTO_ESCAPE[1] * tri.spacing)
+            elif isinstance(rule, float):
+                dual.prepare_escape(rule, rule)
+            else:
+                dual.prepare_escape(0.0, np.inf)
         spec, gap, sides = beside.result()
     an = Analysis(points, planar, axes, tri, dual, spec, tri.spacing, timings, gap, sides)
     timings["radii"] = time.perf_counter() - t
@@ -259,8 +273,9 @@ def mesh_cloud(
     **options: Any,
 ) -> MCAResult:
     """Mesh a cloud (n, 3) with the MCA; ``options`` are those of ``extract``."""
-    carving = uses_solid(options.get("alpha", "auto"), options.get("solid"))
-    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile, carving=carving)
+    alpha = options.get("alpha", "auto")
+    carving = uses_solid(alpha, options.get("solid"))
+    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile, carving=carving, alpha=alpha)
     return extract(an, progress=progress, **options)
 
 

@@ -208,7 +208,7 @@ def _sealing_alpha(tri: Triangulation, dual: Dual, leaking_rung: tuple[float, fl
     grows in steps at the escape radii: sorting those between the two rungs finds the step
     exactly (the widest gap in the sampling, which the rung above over-shoots by up to a rung)."""
     leaking, base = leaking_rung
-    esc = dual.escape
+    esc = dual.escape(leaking, sealed)
     between = np.nonzero((esc > leaking) & (esc <= sealed))[0]
     order = between[np.argsort(esc[between], kind="stable")]
     grown = base + np.cumsum(tri.size[order])

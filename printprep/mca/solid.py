@@ -54,14 +54,22 @@ class Dual:
     hull_r: np.ndarray
     n: int
     _escape: np.ndarray | None = None
+    _exact: tuple[float, float] = (0.0, np.inf)  # the alphas ``_escape`` answers exactly
 
-    @property
-    def escape(self) -> np.ndarray:
-        """(n,) for each simplex, the widest passage to the exterior: the largest alpha at
-        which carving reaches it (the maximum over paths of the smallest facet radius)."""
-        if self._escape is None:
-            self._escape = _escape_radius(self)
+    def escape(self, lo: float = 0.0, hi: float = np.inf) -> np.ndarray:
+        """(n,) for each simplex, the widest passage to the exterior: the largest alpha at which
+        carving reaches it (the maximum over paths of the smallest facet radius), exact for every
+        alpha in [lo, hi] (``prepare_escape``): a radius under lo may read lo, one over hi inf.
+        Found for every alpha if what was prepared does not cover [lo, hi]."""
+        if self._escape is None or not (self._exact[0] <= lo and hi <= self._exact[1]):
+            self.prepare_escape(0.0, np.inf)
+        assert self._escape is not None
         return self._escape
+
+    def prepare_escape(self, lo: float, hi: float) -> None:
+        """Find the escape radii exact for the alphas in [lo, hi] only: at 270k points 0.62 s for
+        [2, 8] spacings, against 1.0-1.3 s for all (``_escape_radius``)."""
+        self._escape, self._exact = _escape_radius(self, lo, hi), (lo, hi)
 
 
 def dual_graph(tri: Triangulation) -> Dual:
@@ -79,34 +87,58 @@ def _dual_block(tri: Triangulation, tets: np.ndarray) -> tuple[np.ndarray, np.nd
     return tets[t_loc], _facet_radius_block(tri.coords, facets), nb[t_loc, j]
 
 
-def _escape_radius(dual: Dual) -> np.ndarray:
-    """Widest-path values from the exterior (node n) by a maximum spanning tree.
+def _escape_radius(dual: Dual, lo: float = 0.0, hi: float = np.inf) -> np.ndarray:
+    """Widest-path values from the exterior (node n) by a maximum spanning tree, exact in [lo, hi].
 
-    The widest path between two nodes runs along the maximum spanning tree, so one
-    tree and one pass of pointer jumping down it give every simplex's value: carving
-    at any alpha is then a comparison (``carve``), instead of a connected-components
-    pass per alpha.
+    The widest path between two nodes runs along the maximum spanning tree, so one tree and
+    one pass down it give every simplex's value: carving at any alpha is then a comparison
+    (``carve``), instead of a connected-components pass per alpha. Only the facets between
+    lo and hi need the tree: a path through facets no wider than lo escapes at most at lo,
+    whatever else it crosses, so they are left out (a simplex the tree then does not reach
+    reads lo); the simplices joined through facets wider than hi pass together at every alpha
+    up to hi, so each such piece is one node (the exterior's reads inf). At 270k points, for
+    [2, 8] spacings: 1.0M of the 3.6M facets, 0.5M nodes of 1.8M.
     """
     n = dual.n
     hull_r = np.full(n, -np.inf)
     np.maximum.at(hull_r, dual.hull_t, dual.hull_r)
     hull_t = np.nonzero(hull_r > -np.inf)[0]
     r = np.concatenate([dual.pair_r, hull_r[hull_t]])
+    rows = np.concatenate([dual.pair_a, hull_t])
+    cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
+    if np.isfinite(hi):
+        wide = r > hi
+        _, node = connected_components(_adjacency(rows[wide], cols[wide], n + 1), directed=False)
+        between = (r > lo) & ~wide
+        rows, cols, r = node[rows[between]], node[cols[between]], r[between]
+        apart = rows != cols
+        rows, cols, r = rows[apart], cols[apart], r[apart]
+        value = _widest_from(rows, cols, r, int(node.max()) + 1, int(node[n]))
+        value[node[n]] = np.inf
+        value = value[node[:n]]
+    else:
+        if lo > 0:
+            rows, cols, r = rows[r > lo], cols[r > lo], r[r > lo]
+        value = _widest_from(rows, cols, r, n + 1, n)[:n]
+    value[value < lo] = lo  # (not reached: -inf)
+    return value
+
+
+def _widest_from(rows: np.ndarray, cols: np.ndarray, r: np.ndarray, n: int, root: int) -> np.ndarray:
+    """(n,) the widest-path value from ``root`` to each node over the edges (rows, cols) of width r;
+    -inf where no path leads (the root itself: inf)."""
     finite = np.isfinite(r)
     cap = 2.0 * (r[finite].max() if finite.any() else 1.0) + 1.0  # degenerate facets pass at any alpha
     weight = -np.minimum(r, cap)  # negative and never zero (scipy drops zero weights): maximum tree
-    rows = np.concatenate([dual.pair_a, hull_t])
-    cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
-    tree = minimum_spanning_tree(_adjacency(rows, cols, n + 1, weight), overwrite=True)
-    order, parent = breadth_first_order(tree, n, directed=False)  # (given the CSR as it is: 0.05-0.1 s less than from COO)
-    row = np.repeat(np.arange(n + 1), np.diff(tree.indptr))
+    tree = minimum_spanning_tree(_adjacency(rows, cols, n, weight), overwrite=True)
+    order, parent = breadth_first_order(tree, root, directed=False)  # (given the CSR as it is: 0.05-0.1 s less than from COO)
+    row = np.repeat(np.arange(n), np.diff(tree.indptr))
     child = np.where(parent[row] == tree.indices, row, tree.indices)
-    up = np.full(n + 1, np.inf)  # the facet radius on the way to the parent
+    up = np.full(n, np.inf)  # the facet radius on the way to the parent
     up[child] = np.where(-tree.data >= cap, np.inf, -tree.data)
     # Down the tree level by level: in breadth-first order each level is one slice, after its parents,
     # whose positions never decrease (3,100 levels at 270k points: 0.1 s, half what pointer jumping took).
-    # (A simplex the search did not reach, which cannot happen as every facet is an edge, keeps its own facet's.)
-    position = np.empty(n + 1, np.int64)
+    position = np.empty(n, np.int64)
     position[order] = np.arange(len(order))
     above = position[np.maximum(parent[order], 0)]  # the root (first) has none: 0
     value = up[order]
@@ -115,13 +147,14 @@ def _escape_radius(dual: Dual) -> np.ndarray:
         stop = int(np.searchsorted(above, start))  # the first whose parent is in this level
         value[start:stop] = np.minimum(value[start:stop], value[above[start:stop]])
         start = stop
-    up[order] = value
-    return up[:n]
+    out = np.full(n, -np.inf)
+    out[order] = value
+    return out
 
 
 def carve(dual: Dual, alpha: float) -> np.ndarray:
     """Solid mask: every simplex not reachable from outside through facets wider than alpha."""
-    return dual.escape <= alpha
+    return dual.escape(alpha, alpha) <= alpha
 
 
 def paper_solid(tri: Triangulation, alpha: float) -> np.ndarray:
@@ -620,11 +653,11 @@ def pockets(
     Pockets open to the outside, so carving them leaves no void. Returns the union over the
     given alphas. ``gap``: ``sample_gap(tri)``, if already computed.
     """
-    esc = dual.escape
     out = np.zeros(dual.n, bool)
     smaller = sorted(a for a in smaller if a < alpha)
     if not smaller:
         return out
+    esc = dual.escape(smaller[0], alpha)
     cand = np.nonzero((esc <= alpha) & (esc > smaller[0]))[0]  # carved at the smallest alpha tried
     if len(cand) == 0:
         return out
