@@ -299,12 +299,54 @@ def test_auto_cube_every_point_near_surface() -> None:
     assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: 1 of 20k samples (seed 2) next to an edge lies 0.59% of the diagonal from the surface")
 def test_auto_cube_every_point_near_surface_seed_2() -> None:
+    """Seed 2's one point farther than 0.5% (0.59%) was cut off by make_manifold's late carving; a tent
+    joins it back (solid._cover; measured 0.46%)."""
     from printprep.analysis.deviation import point_mesh_distance
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, seed=2)
     assert point_mesh_distance(mesh_cloud(pts).mesh, pts).max() < 0.005 * truth.scale
+
+
+def test_cover_joins_cut_off_points_back_and_stays_manifold(spot_20k) -> None:
+    """Surface points cut off (every solid simplex round them carved, where that leaves a manifold dent; 40
+    points apart from each other)
+    are joined back by _cover, one tent each: every one is back on the part, only simplices were
+    added, and the surface is still a closed 2-manifold."""
+    pts, _ = spot_20k
+    an = analyse(pts)
+    alpha = extract(an).alpha
+    tri = an.tri
+    solid, _ = S.make_manifold(tri, an.dual, S.carve(an.dual, alpha), alpha=alpha)
+    star = S.VertexStar(tri)
+    n = len(tri.coords)
+
+    def closed_manifold(mask: np.ndarray) -> bool:
+        faces = S.boundary_facets(tri, mask)
+        edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        _, count = np.unique(edges, axis=0, return_counts=True)
+        return bool((count == 2).all()) and len(S.singular_vertices(faces, n)) == 0
+
+    on_surface = np.unique(S.boundary_facets(tri, solid))
+    chosen: list[int] = []
+    used = np.zeros(tri.n_simplices, bool)
+    for p in on_surface[:: len(on_surface) // 400]:
+        around = star.tets(np.array([p]))
+        ring = star.tets(np.unique(tri.simplices[around]))
+        if not used[ring].any():
+            alone = solid.copy()
+            alone[around] = False
+            if len(S._singular(tri, alone, star, np.unique(tri.simplices[ring]))[0]) == 0:  # the dent is manifold
+                used[ring] = True
+                chosen.append(int(p))
+    cut = solid.copy()
+    cut[star.tets(np.array(chosen))] = False
+    assert len(chosen) >= 40 and closed_manifold(cut)
+    assert not S._touched(tri, cut)[chosen].any()
+    covered = S._cover(tri, cut, solid, star, 0.0)  # (tents among the carved simplices only)
+    assert S._touched(tri, covered)[chosen].all()
+    assert not (cut & ~covered).any()  # only fills
+    assert closed_manifold(covered)
 
 
 def test_auto_cube_with_noise_every_point_near_surface() -> None:

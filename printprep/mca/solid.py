@@ -592,7 +592,8 @@ def make_manifold(
     only at vertices on a singular edge, and those are looked at again too. (A last look
     at the whole surface, kept until this was measured, found nothing on 14 clouds.)
     ``carved``: the solid came from ``carve``, which leaves no voids, so the first void
-    filling is skipped (the result is the same). ``star``: the triangulation's VertexStar, if
+    filling is skipped (the result is the same). Once nothing is singular, a point the flips cut
+    off the solid is joined back by a tent (``_cover``), before the voids are filled. ``star``: the triangulation's VertexStar, if
     already built.
     """
     start = solid
@@ -610,7 +611,7 @@ def make_manifold(
         bad, nominated = _singular(tri, solid, star, near)
         later = nominated  # the nominees still singular: they were part of this round's look
         if len(bad) == 0:
-            filled = fill_voids(dual, _shed_flat(tri, solid))
+            filled = fill_voids(dual, _shed_flat(tri, _cover(tri, solid, start, star, alpha)))
             grew = np.nonzero(filled != solid)[0]
             solid = filled
             if len(grew):  # filling voids can make new singularities next to them
@@ -634,6 +635,51 @@ def make_manifold(
         near = np.unique(np.concatenate([tri.simplices[changed].ravel(), near_bad, later]))
         solid = new
     return solid, int((solid != start).sum())
+
+
+def _touched(tri: Triangulation, solid: np.ndarray) -> np.ndarray:
+    """(n,) the points on at least one solid simplex."""
+    out = np.zeros(len(tri.coords), bool)
+    out[tri.simplices[solid].ravel()] = True
+    return out
+
+
+def _cover(tri: Triangulation, solid: np.ndarray, before: np.ndarray, star: VertexStar, alpha: float) -> np.ndarray:
+    """Join back the points flips cut off the solid (on a simplex of ``before`` and of ``solid`` no longer),
+    each by one tent: a simplex solid ``before`` or of circumradius at most ``alpha``, empty now, whose
+    only solid neighbour lies across the facet opposite the point. Filled, its three other facets replace that one on the surface: the
+    point was on no boundary face, so the surface stays a closed 2-manifold (``uncover`` in reverse).
+    The smallest tent per point; tents sharing a vertex wait for the next round.
+
+    Measured on the 20 mm cube: the one point farther than 0.5% of the diagonal at 20k points
+    (seed 2, 0.59%) was cut off by the late carve-only rounds, a tent away from the surface."""
+    s = tri.simplices
+    was_touched = _touched(tri, before)
+    for _ in range(100):
+        cut = np.nonzero(was_touched & ~_touched(tri, solid))[0]
+        if len(cut) == 0:
+            return solid
+        t = star.tets(cut)
+        t = t[(before[t] | (tri.radius[t] <= alpha)) & ~solid[t] & ~tri.flat[t]]
+        inner = np.append(solid, False)[tri.across[t]]
+        one = inner.sum(axis=1) == 1
+        t, j = t[one], np.argmax(inner[one], axis=1)
+        apex = s[t, j]
+        ok = np.isin(apex, cut)
+        t, apex = t[ok], apex[ok]
+        if len(t) == 0:
+            return solid
+        rank = np.empty(len(t), np.int64)  # the smallest first; each vertex to its first tent
+        rank[np.lexsort((t, tri.size[t]))] = np.arange(len(t))
+        first = np.full(len(tri.coords), len(t))
+        np.minimum.at(first, apex, rank)
+        t, rank = t[first[apex] == rank], rank[first[apex] == rank]
+        owner = np.full(len(tri.coords), len(rank))
+        np.minimum.at(owner, s[t].ravel(), np.repeat(rank, s.shape[1]))
+        go = t[(owner[s[t]] == rank[:, None]).all(axis=1)]
+        solid = solid.copy()
+        solid[go] = True
+    return solid
 
 
 # -- pockets: grooves a smaller alpha carves ------------------------------------
