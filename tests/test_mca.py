@@ -342,9 +342,9 @@ def test_cover_joins_cut_off_points_back_and_stays_manifold(spot_20k) -> None:
     cut = solid.copy()
     cut[star.tets(np.array(chosen))] = False
     assert len(chosen) >= 40 and closed_manifold(cut)
-    assert not S._touched(tri, cut)[chosen].any()
+    assert (star.count(np.array(chosen), cut) == 0).all()
     covered = S._cover(tri, cut, solid, star, 0.0)  # (tents among the carved simplices only)
-    assert S._touched(tri, covered)[chosen].all()
+    assert (star.count(np.array(chosen), covered) > 0).all()
     assert not (cut & ~covered).any()  # only fills
     assert closed_manifold(covered)
 

@@ -611,10 +611,11 @@ def make_manifold(
         bad, nominated = _singular(tri, solid, star, near)
         later = nominated  # the nominees still singular: they were part of this round's look
         if len(bad) == 0:
-            filled = fill_voids(dual, _shed_flat(tri, _cover(tri, solid, start, star, alpha)))
+            covered = _cover(tri, solid, start, star, alpha)
+            filled = fill_voids(dual, _shed_flat(tri, covered))
             grew = np.nonzero(filled != solid)[0]
             solid = filled
-            if len(grew):  # filling voids can make new singularities next to them
+            if (filled != covered).any():  # filling voids can make new singularities next to them (tents make none)
                 near = np.unique(tri.simplices[grew].ravel())
                 continue
             break  # nothing singular is left: see the docstring for why a local look suffices
@@ -637,13 +638,6 @@ def make_manifold(
     return solid, int((solid != start).sum())
 
 
-def _touched(tri: Triangulation, solid: np.ndarray) -> np.ndarray:
-    """(n,) the points on at least one solid simplex."""
-    out = np.zeros(len(tri.coords), bool)
-    out[tri.simplices[solid].ravel()] = True
-    return out
-
-
 def _cover(tri: Triangulation, solid: np.ndarray, before: np.ndarray, star: VertexStar, alpha: float) -> np.ndarray:
     """Join back the points flips cut off the solid (on a simplex of ``before`` and of ``solid`` no longer),
     each by one tent: a simplex solid ``before`` or of circumradius at most ``alpha``, empty now, whose
@@ -654,9 +648,9 @@ def _cover(tri: Triangulation, solid: np.ndarray, before: np.ndarray, star: Vert
     Measured on the 20 mm cube: the one point farther than 0.5% of the diagonal at 20k points
     (seed 2, 0.59%) was cut off by the late carve-only rounds, a tent away from the surface."""
     s = tri.simplices
-    was_touched = _touched(tri, before)
+    cut = np.unique(s[before & ~solid])  # only a point of a carved simplex can have been cut off
     for _ in range(100):
-        cut = np.nonzero(was_touched & ~_touched(tri, solid))[0]
+        cut = cut[star.count(cut, solid) == 0]
         if len(cut) == 0:
             return solid
         t = star.tets(cut)
