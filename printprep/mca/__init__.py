@@ -244,17 +244,25 @@ def analyse(
     with ThreadPoolExecutor(1) as pool:  # the spanning tree holds this core; the rest goes to the other
         beside = pool.submit(_beside_tree, tri, carving)
         if carving:
-            rule = parse_alpha(alpha) if isinstance(alpha, str) else float(alpha)
-            if rule == "auto":
-                dual.prepare_escape(AUTO_ESCAPE[0] * tri.spacing, AUTO_ESCAPE[1] * tri.spacing)
-            elif isinstance(rule, float):
-                dual.prepare_escape(rule, rule)
-            else:
-                dual.prepare_escape(0.0, np.inf)
+            dual.prepare_escape(*_compared_alphas(_rule(alpha), tri.spacing))
         spec, gap, sides = beside.result()
     an = Analysis(points, planar, axes, tri, dual, spec, tri.spacing, timings, gap, sides)
     timings["radii"] = time.perf_counter() - t
     return an
+
+
+def _rule(alpha: str | float) -> str | float:
+    """The alpha rule ('auto', 'median', ..., or a radius) of a user's text or number."""
+    return parse_alpha(alpha) if isinstance(alpha, str) else parse_alpha(repr(float(alpha)))
+
+
+def _compared_alphas(rule: str | float, spacing: float) -> tuple[float, float]:
+    """(lo, hi): the alphas a rule carves at, for ``Dual.prepare_escape``."""
+    if rule == "auto":
+        return AUTO_ESCAPE[0] * spacing, AUTO_ESCAPE[1] * spacing
+    if isinstance(rule, float):
+        return rule, rule
+    return 0.0, np.inf
 
 
 def uses_solid(alpha: str | float, solid: bool | None) -> bool:
@@ -309,7 +317,7 @@ def extract(
     tri, dual, spec, points = an.tri, an.dual, an.spec, an.points
     timings = dict(an.timings)
     warnings: list[str] = []
-    rule = parse_alpha(alpha) if isinstance(alpha, str) else parse_alpha(repr(float(alpha)))
+    rule = _rule(alpha)
     solid_rule = uses_solid(rule, solid)
 
     t = time.perf_counter()

@@ -118,7 +118,8 @@ def _escape_radius(dual: Dual, lo: float = 0.0, hi: float = np.inf) -> np.ndarra
         value = value[node[:n]]
     else:
         if lo > 0:
-            rows, cols, r = rows[r > lo], cols[r > lo], r[r > lo]
+            keep = r > lo
+            rows, cols, r = rows[keep], cols[keep], r[keep]
         value = _widest_from(rows, cols, r, n + 1, n)[:n]
     value[value < lo] = lo  # (not reached: -inf)
     return value
