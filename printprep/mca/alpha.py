@@ -238,9 +238,9 @@ class _Regions:
         node = self.labels.copy()  # a region's simplices are its node; each added simplex is a node of its own
         node[added] = self.n + np.arange(int(added.sum()))
         a, b = self.dual.pair_a, self.dual.pair_b
-        m = larger[a] & larger[b] & (added[a] | added[b])
+        m = np.flatnonzero(larger[a] & larger[b] & (added[a] | added[b]))
         k = self.n + int(added.sum())
-        graph = coo_matrix((np.ones(int(m.sum()), np.int8), (node[a[m]], node[b[m]])), shape=(k, k))
+        graph = coo_matrix((np.ones(len(m), np.int8), (node[a[m]], node[b[m]])), shape=(k, k))
         _, joined = connected_components(graph.tocsr(), directed=False)
         weight = np.concatenate([self.volumes, self.tri.size[added]])
         return _significant(np.bincount(joined, weights=weight))

@@ -75,8 +75,8 @@ class Dual:
 def dual_graph(tri: Triangulation) -> Dual:
     """Every facet once, with its circumradius in cloud units."""
     t_idx, radius, other = _by_chunks(_dual_block, np.arange(tri.n_simplices), tri)  # both cores: 0.64 -> 0.4 s at 270k
-    hull = other < 0
-    return Dual(t_idx[~hull], other[~hull], radius[~hull] * tri.scale, t_idx[hull], radius[hull] * tri.scale, tri.n_simplices)
+    inner, hull = np.flatnonzero(other >= 0), np.flatnonzero(other < 0)
+    return Dual(t_idx[inner], other[inner], radius[inner] * tri.scale, t_idx[hull], radius[hull] * tri.scale, tri.n_simplices)
 
 
 def _dual_block(tri: Triangulation, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -108,17 +108,18 @@ def _escape_radius(dual: Dual, lo: float = 0.0, hi: float = np.inf) -> np.ndarra
     cols = np.concatenate([dual.pair_b, np.full(len(hull_t), n)])
     if np.isfinite(hi):
         wide = r > hi
-        _, node = connected_components(_adjacency(rows[wide], cols[wide], n + 1), directed=False)
-        between = (r > lo) & ~wide
-        rows, cols, r = node[rows[between]], node[cols[between]], r[between]
-        apart = rows != cols
-        rows, cols, r = rows[apart], cols[apart], r[apart]
+        at = np.flatnonzero(wide)  # (masks by index: one scan of the facets each, not two or three)
+        _, node = connected_components(_adjacency(rows[at], cols[at], n + 1), directed=False)
+        at = np.flatnonzero((r > lo) & ~wide)
+        rows, cols, r = node[rows[at]], node[cols[at]], r[at]
+        at = np.flatnonzero(rows != cols)
+        rows, cols, r = rows[at], cols[at], r[at]
         value = _widest_from(rows, cols, r, int(node.max()) + 1, int(node[n]))
         value[node[n]] = np.inf
         value = value[node[:n]]
     else:
         if lo > 0:
-            keep = r > lo
+            keep = np.flatnonzero(r > lo)
             rows, cols, r = rows[keep], cols[keep], r[keep]
         value = _widest_from(rows, cols, r, n + 1, n)[:n]
     value[value < lo] = lo  # (not reached: -inf)
@@ -182,7 +183,7 @@ def fill_voids(dual: Dual, solid: np.ndarray, max_size: float = np.inf, size: np
     empty = ~solid
     index = np.append(np.cumsum(empty) - 1, 0)  # the empty simplices numbered 0..k-1, the exterior k: the graph holds only them
     k = index[-1] = int(empty.sum())
-    m = empty[dual.pair_a] & empty[dual.pair_b]
+    m = np.flatnonzero(empty[dual.pair_a] & empty[dual.pair_b])  # (by index: one scan of the facets, not two)
     h = dual.hull_t[empty[dual.hull_t]]
     rows = np.concatenate([index[dual.pair_a[m]], index[h]])
     cols = np.concatenate([index[dual.pair_b[m]], np.full(len(h), k)])
@@ -203,7 +204,7 @@ def solid_components(dual: Dual, solid: np.ndarray) -> tuple[int, np.ndarray]:
     k = int(solid.sum())
     if k == 0:
         return 0, np.full(len(solid), -1)
-    m = solid[dual.pair_a] & solid[dual.pair_b]
+    m = np.flatnonzero(solid[dual.pair_a] & solid[dual.pair_b])
     count, labels = connected_components(_adjacency(index[dual.pair_a[m]], index[dual.pair_b[m]], k), directed=False)
     return int(count), np.where(solid, labels[np.maximum(index, 0)], -1)
 
@@ -703,19 +704,21 @@ def pockets(
     if len(cand) == 0:
         return out
     near = sample_gap(tri, cand) if gap is None else gap[cand]
+    # (the facets are picked by index, not by mask: one scan of the 3.6M at 270k points instead of three)
+    wide = np.flatnonzero(dual.pair_r > smaller[0])  # no other facet is passed at any alpha tried
+    fa, fb, fr = dual.pair_a[wide], dual.pair_b[wide], dual.pair_r[wide]
     local = np.full(dual.n, -1)
     local[cand] = np.arange(len(cand))
-    la, lb = local[dual.pair_a], local[dual.pair_b]
-    narrowest = smaller[0]
-    wide = dual.pair_r > narrowest  # no other facet is passed at any alpha tried
-    both = wide & (la >= 0) & (lb >= 0)
-    pa, pb, pr = la[both], lb[both], dual.pair_r[both]
+    la, lb = local[fa], local[fb]
+    both = np.flatnonzero((la >= 0) & (lb >= 0))
+    pa, pb, pr = la[both], lb[both], fr[both]
     # the facets through which candidates open to the outside at alpha: (candidate, radius, simplex,
     # facet); their areas are computed only for the pieces that may be pockets
+    outside = esc > alpha
     opens: list[tuple[np.ndarray, ...]] = []
-    for here, there, t in ((la, dual.pair_b, dual.pair_a), (lb, dual.pair_a, dual.pair_b)):
-        m = wide & (here >= 0) & (esc[there] > alpha)
-        opens.append((here[m], dual.pair_r[m], t[m], -1 - there[m]))  # facet to be found: -1 - neighbour
+    for here, there, t in ((la, fb, fa), (lb, fa, fb)):
+        m = np.flatnonzero((here >= 0) & outside[there])
+        opens.append((here[m], fr[m], t[m], -1 - there[m]))  # facet to be found: -1 - neighbour
     on_hull = np.unique(dual.hull_t[local[dual.hull_t] >= 0])
     t_h, j_h = np.nonzero(tri.neighbors[on_hull] < 0)
     r_h = facet_radius(tri.coords, tri.simplices[on_hull[t_h][:, None], FACET_OTHERS[tri.dim][j_h]]) * tri.scale
@@ -730,8 +733,7 @@ def pockets(
     # the surface's layer.
     for a in reversed(smaller):
         live = esc_c > a
-        wide = pr > a
-        inner = wide & live[pa] & live[pb]
+        inner = np.flatnonzero((pr > a) & live[pa] & live[pb])
         number = np.cumsum(live) - 1
         count, piece = connected_components(_adjacency(number[pa[inner]], number[pb[inner]], int(live.sum())), directed=False)
         too_deep = np.zeros(count, bool)
@@ -758,11 +760,12 @@ def pockets(
             np.maximum.at(touch, v[m], pr[m])
         rest = ~deep
         renumber = np.cumsum(rest) - 1
-        keep = rest[pa] & rest[pb]
+        keep = np.flatnonzero(rest[pa] & rest[pb])
         pa, pb, pr = renumber[pa[keep]], renumber[pb[keep]], pr[keep]
-        keep = rest[t_o]
+        keep = np.flatnonzero(rest[t_o])
         t_o, r_o, g_o, j_o, a_o = renumber[t_o[keep]], r_o[keep], g_o[keep], j_o[keep], a_o[keep]
-        cand, near, size, esc_c, touch = cand[rest], near[rest], size[rest], esc_c[rest], touch[rest]
+        keep = np.flatnonzero(rest)
+        cand, near, size, esc_c, touch = cand[keep], near[keep], size[keep], esc_c[keep], touch[keep]
     return out
 
 
