@@ -25,7 +25,7 @@ def batch_inputs(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in INPUT_EXTENSIONS)
 
 
-def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool) -> dict[str, Any]:
+def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool, accept_truncated: bool = False) -> dict[str, Any]:
     from printprep.pipeline import Job, run_job
     from printprep.profiles import load_profile
     from printprep.report.pictures import THUMB_PX, picture_mesh, render_views
@@ -36,7 +36,8 @@ def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool) -> d
     row: dict[str, Any] = {"file": src.name, "status": "failed", "verdict": "", "volume_cm3": None, "fits": None, "outputs": "", "thumbnail": ""}
     try:
         prof = load_profile(profile)
-        result = run_job(Job(input=src, profile=prof, out_dir=target, units=units, pictures=pictures, command=f"printprep batch ({src.name})"))
+        result = run_job(Job(input=src, profile=prof, out_dir=target, units=units, pictures=pictures, command=f"printprep batch ({src.name})",
+                                 accept_truncated=accept_truncated))
         row.update(
             status="printable" if result.printable else "not printable",
             verdict=result.verdict,
@@ -54,7 +55,8 @@ def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool) -> d
     return row
 
 
-def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units: str = "mm", pictures: bool = True, quiet: bool = False) -> dict[str, Any]:
+def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units: str = "mm", pictures: bool = True, quiet: bool = False,
+              accept_truncated: bool = False) -> dict[str, Any]:
     from printprep.profiles import load_profile
 
     load_profile(profile)  # a bad profile is one clear error before any work
@@ -70,7 +72,7 @@ def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units
         task = progress.add_task("batch", total=len(files))
     try:
         with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-            futures = {pool.submit(_one, str(f), profile, str(out_dir), units, pictures): f for f in files}
+            futures = {pool.submit(_one, str(f), profile, str(out_dir), units, pictures, accept_truncated): f for f in files}
             for fut in as_completed(futures):
                 rows.append(fut.result())
                 if progress is not None:

@@ -16,7 +16,7 @@ from matplotlib.path import Path as PolyPath
 from scipy.spatial import ConvexHull, QhullError
 
 from printprep.errors import InputError
-from printprep.io.atomic import atomic_output
+from printprep.io.atomic import atomic_output, output_folder
 from printprep.io.meshes import write_mesh
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
@@ -228,9 +228,7 @@ def write_outputs(
     mesh: Mesh, profile: PrinterProfile, folder: Path, *, stem: str, sidecar: dict[str, Any], formats: tuple[str, ...] | None = None
 ) -> list[Path]:
     """Write the preferred formats and ``<stem>.json``; returns the paths written."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: output folder does not exist")
+    folder = output_folder(Path(folder))
     written: list[Path] = []
     used_ext: set[str] = set()
     for fmt in formats or profile.preferred_formats:

@@ -35,12 +35,16 @@ class Mesh:
         Object name (written into 3MF and ASCII STL ``solid`` lines).
     warnings : list of str
         What a reader had to work around (trailing bytes, skipped lines, ...).
+    truncated : dict or None
+        Set by a reader whose file ends before its header's count: ``{"format", "unit",
+        "declared", "held"}`` (e.g. a binary STL whose header says 260 triangles and that holds 12).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     name: str = "part"
     warnings: list[str] = field(default_factory=list)
+    truncated: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
@@ -101,15 +105,12 @@ class Mesh:
     def from_trimesh(cls, tm: Any, name: str = "part") -> Mesh:
         return cls(np.asarray(tm.vertices), np.asarray(tm.faces), name)
 
-    def to_manifold(self) -> manifold3d.Manifold:
-        """A manifold3d.Manifold; read ``.status()`` before trusting it."""
-        import manifold3d
+    def to_manifold(self) -> tuple[manifold3d.Manifold | None, str]:
+        """(manifold3d.Manifold, ``"NoError"``) for a valid solid, else (None, manifold3d's status
+        name, such as ``"NotManifold"``), the same on every supported manifold3d release."""
+        from printprep.upstream import manifold_solid
 
-        mesh = manifold3d.Mesh(
-            vert_properties=np.ascontiguousarray(self.vertices, dtype=np.float32),
-            tri_verts=np.ascontiguousarray(self.faces, dtype=np.uint32),
-        )
-        return manifold3d.Manifold(mesh)
+        return manifold_solid(self.vertices, self.faces)
 
     @classmethod
     def from_manifold(cls, m: Any, name: str = "part") -> Mesh:

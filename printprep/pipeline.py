@@ -16,7 +16,7 @@ import numpy as np
 
 from printprep.errors import InputError
 from printprep.export import not_fitting_message, prepare, write_outputs
-from printprep.io import Cloud, check_output_path, read_input
+from printprep.io import Cloud, check_complete, check_output_path, output_folder, read_input
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mesh import Mesh
 from printprep.profiles import PrinterProfile
@@ -49,6 +49,7 @@ class Job:
     report_path: Path | None = None
     command: str = ""
     formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
+    accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
 
 
 @dataclass
@@ -89,6 +90,7 @@ def load_part(
     thickness: float | None = None,
     progress: Progress | None = None,
     meanwhile: Callable[[], object] | None = None,
+    accept_truncated: bool = False,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
     ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud."""
@@ -99,7 +101,10 @@ def load_part(
     t = time.perf_counter()
     mesh, cloud, fmt = read_input(path)
     timings["load"] = time.perf_counter() - t
-    info: dict[str, Any] = {"file": str(path), "format": fmt, "units": units, "scale": scale, "kind": "mesh" if mesh else "cloud"}
+    truncated = mesh.truncated if mesh is not None else None
+    check_complete(path, truncated, accept=accept_truncated)
+    info: dict[str, Any] = {"file": str(path), "format": fmt, "units": units, "scale": scale, "kind": "mesh" if mesh else "cloud",
+                            "truncated": truncated}
     mca = None
     if cloud is not None:
         points, thin = prepare_points(cloud.points, max_points=max_points, voxel=voxel)
@@ -120,8 +125,7 @@ def load_part(
 def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     """Run the whole job; raises only for bad input or a failed backend (verdicts are in the result)."""
     say = progress or (lambda _: None)
-    if not job.out_dir.is_dir():
-        raise InputError(f"{job.out_dir}: output folder does not exist")
+    output_folder(job.out_dir)
     check_output_path(job.out_dir / f"{job.input.stem}.json", inputs=[job.input])
     if job.report_path is not None:
         check_output_path(job.report_path, inputs=[job.input] + ([job.reference_cloud] if job.reference_cloud else []))
@@ -129,6 +133,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     mesh, cloud, mca, info, timings = load_part(
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
+        accept_truncated=job.accept_truncated,
     )
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     t = time.perf_counter()
@@ -236,4 +241,5 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "verdict": result.verdict,
         "printable": result.printable,
         "alpha": None if result.mca is None else {"rule": result.mca.rule, "value": result.mca.alpha, "units": result.job.units},
+        "truncated_input": result.input_info.get("truncated"),
     }

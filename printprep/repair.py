@@ -282,8 +282,8 @@ def _union(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[
         return None
     if any(not s["closed"] for s in val.shells) or val.count("winding") or val.count("normals_outward"):
         return None
-    whole = mesh.to_manifold()
-    if whole.status() != manifold3d.Error.NoError:
+    whole = mesh.to_manifold()[0]
+    if whole is None:
         return None
     parts = whole.decompose()
     try:

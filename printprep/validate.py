@@ -125,10 +125,9 @@ def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
     """(manifold3d status, volume, the Manifold when it is a valid solid with positive volume)."""
     if not backend.coordinates_in_range(mesh):
         return "coordinates out of range", 0.0, None
-    man = mesh.to_manifold()
-    status = man.status()
-    volume = float(man.volume()) if status.name == "NoError" else 0.0
-    return str(status).split(".")[-1], volume, man if volume > 0 else None
+    man, status = mesh.to_manifold()
+    volume = float(man.volume()) if man is not None else 0.0
+    return status, volume, man if volume > 0 else None
 
 
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:

@@ -219,7 +219,7 @@ def test_wall_rays_in_pieces_find_the_same_first_hit(name: str) -> None:
     from printprep.analysis.thickness import _first_hits, thickness
 
     mesh, _ = read_mesh(MESHES / name)
-    solid = mesh.to_manifold()
+    solid, _ = mesh.to_manifold()
     tm = mesh.to_trimesh()
     pts, face_idx = trimesh.sample.sample_surface(tm, 300, seed=2)
     normals = tm.face_normals[face_idx]

@@ -71,8 +71,8 @@ def _check_solid(res, truth, pts, *, volume_rel: float) -> tuple[float, float]:
     val = validate(res.mesh)
     assert val.printable, [c.detail for c in val.failed]
     assert val.metrics["shells"] == 1
-    man = res.mesh.to_manifold()
-    assert man.status().name == "NoError" and man.volume() > 0
+    man, status = res.mesh.to_manifold()
+    assert status == "NoError" and man is not None and man.volume() > 0
     assert res.mesh.volume == pytest.approx(truth.volume, rel=volume_rel)
     out = res.mesh.to_trimesh()
     import trimesh
@@ -494,7 +494,7 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
         assert len(S.singular_edges(faces, len(an.points))) == 0
         assert len(S.singular_vertices(faces, len(an.points))) == 0
         mesh, _ = _compact(_perturbed(an), faces, "spot")
-        assert mesh.to_manifold().status().name == "NoError"
+        assert mesh.to_manifold()[1] == "NoError"
         deep.append(int((point_mesh_distance(mesh, an.points) > 0.005 * truth.scale).sum()))
     assert deep[1] < deep[0] / 3, deep
 

@@ -36,8 +36,8 @@ def test_repairable_files_become_printable(name: str) -> None:
     fixed, rep = repair(mesh)
     assert not rep.before.printable and rep.after.printable, [c.detail for c in rep.after.failed]
     assert rep.steps and all(s.before and s.after for s in rep.steps)
-    man = fixed.to_manifold()
-    assert man.status().name == "NoError" and man.volume() > 0
+    man, status = fixed.to_manifold()
+    assert status == "NoError" and man is not None and man.volume() > 0
 
 
 @pytest.mark.parametrize(("name", "volume"), [("trimesh_box.STL", 16.0845), ("trimesh_joined_tetrahedra.obj", 0.8660)])

@@ -34,9 +34,9 @@ def thickness(mesh: Mesh, *, min_wall_mm: float, samples: int = SAMPLES, seed: i
     # neighbouring faces of a sharp crease first and reads it as a micron-thin wall
     start = max(1e-6 * reach, CREASE_SHARE * min_wall_mm)
     origins = pts - normals * start
-    solid = mesh.to_manifold()
+    solid, _ = mesh.to_manifold()
     depth = np.full(len(pts), np.nan)
-    if solid.status().name == "NoError":
+    if solid is not None:
         depth = _first_hits(solid, origins, -normals, reach, first=max(4.0 * min_wall_mm, FIRST_SEGMENT * reach)) + start
     valid = np.isfinite(depth)
     thin = valid & (depth < min_wall_mm)

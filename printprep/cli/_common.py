@@ -75,5 +75,8 @@ class Status:
             self.live.update(message)
 
 
+ACCEPT_TRUNCATED_HELP = "Go on with what a truncated file holds (recorded in the report and sidecar) instead of exit 4."
+
+
 def profile_option_help() -> str:
     return "Printer profile: a bundled or user profile name (printprep profiles list) or a .toml path."

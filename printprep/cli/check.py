@@ -8,10 +8,10 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
 from printprep.errors import NotPrintable
 from printprep.export import prepare
-from printprep.io import check_output_path, read_mesh, write_mesh
+from printprep.io import check_complete, check_output_path, read_mesh, write_mesh
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
 from printprep.profiles import load_profile
@@ -20,9 +20,10 @@ from printprep.units import to_mm_factor
 from printprep.validate import Validation, validate
 
 
-def _load_mm(path: Path, units: Units) -> tuple[Mesh, str]:
+def _load_mm(path: Path, units: Units, accept_truncated: bool) -> tuple[Mesh, str]:
     m, kind = read_mesh(path)
-    return Mesh(m.vertices * to_mm_factor(units.value), m.faces, m.name, m.warnings), kind
+    check_complete(path, m.truncated, accept=accept_truncated)
+    return Mesh(m.vertices * to_mm_factor(units.value), m.faces, m.name, m.warnings, m.truncated), kind
 
 
 def _print_validation(val: Validation) -> None:
@@ -44,11 +45,12 @@ def validate_cmd(
     profile: Annotated[str | None, typer.Option(help=profile_option_help())] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON (schema printprep.validation/2).")] = False,
     units: Annotated[Units, typer.Option(help="Units of the file.")] = Units.mm,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """Is the mesh printable? Every check with its count; exit 0 printable, 3 not."""
-    part, kind = _load_mm(mesh, units)
+    part, kind = _load_mm(mesh, units, accept_truncated)
     val = validate(part)
-    doc = {"file": str(mesh), "format": kind, **val.to_dict()}
+    doc = {"file": str(mesh), "format": kind, "truncated": part.truncated, **val.to_dict()}
     fits = True
     if profile:
         prof = load_profile(profile)
@@ -86,15 +88,16 @@ def repair_cmd(
     units: Annotated[Units, typer.Option(help="Units of the file; the output is in mm.")] = Units.mm,
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """Repair a mesh with the least change that makes it printable; report every step."""
     check_output_path(output, inputs=[mesh])
-    part, _ = _load_mm(mesh, units)
+    part, _ = _load_mm(mesh, units, accept_truncated)
     with Status(quiet) as status:
         fixed, rep = repair(part, merge_tolerance=merge_tolerance, max_hole_edges=max_hole_edges,
                             min_shell_share=min_shell, wrap=wrap, wrap_alpha=wrap_alpha, progress=status)
     if as_json:
-        typer.echo(dumps({"file": str(mesh), "output": str(output), **rep.to_dict()}))
+        typer.echo(dumps({"file": str(mesh), "output": str(output), "truncated": part.truncated, **rep.to_dict()}))
     else:
         b, a = rep.before.metrics, rep.after.metrics
         out.print(f"{'':<22}{'before':>14}{'after':>14}")
@@ -107,6 +110,7 @@ def repair_cmd(
             out.print(f"step {s.name:<10} {s.action}" + (f" ({changes})" if changes else ""))
         if not rep.steps:
             out.print("the mesh was already printable: written unchanged")
+        warn(part.warnings)
     if not rep.after.printable:
         raise NotPrintable(
             f"still not printable after repair: {', '.join(c.name for c in rep.after.failed)}; nothing was written"

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
 from printprep.errors import NotPrintable
 from printprep.export import ORIENTATIONS, not_fitting_message
 from printprep.pipeline import Job, run_job
@@ -79,7 +79,7 @@ ORIENT_HELP = "as-is, flat (largest flat face down) or min-height."
 def export(
     input_: Annotated[Path, typer.Argument(metavar="INPUT", help="A mesh or a point cloud (meshed with --alpha auto).")],
     profile: Annotated[str, typer.Option(help=profile_option_help())],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (must exist).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder (created if missing).")],
     units: Annotated[Units, typer.Option(help="Units of the input.")] = Units.mm,
     scale: Annotated[float, typer.Option(help="Extra scale factor.")] = 1.0,
     scale_to_fit: Annotated[bool, typer.Option(help="Shrink the part to fit the printer if it is too large.")] = False,
@@ -89,9 +89,11 @@ def export(
     voxel: Annotated[float | None, typer.Option()] = None,
     thickness: Annotated[float | None, typer.Option(help="Planar clouds: plate thickness (mm).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
-    job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False)
+    job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
+               accept_truncated=accept_truncated)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)
@@ -114,11 +116,11 @@ def run(
     thickness: Annotated[float | None, typer.Option()] = None,
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures", help="Render pictures in the report.")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
-    if not output.exists() and output.parent.is_dir():
-        output.mkdir()
-    job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures)
+    job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
+               accept_truncated=accept_truncated)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)

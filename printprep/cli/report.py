@@ -8,9 +8,10 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
 from printprep.cli.export import _job
 from printprep.errors import InputError
+from printprep.io import output_folder
 from printprep.pipeline import run_job
 
 
@@ -27,12 +28,14 @@ def report(
     alpha: Annotated[str, typer.Option()] = "auto",
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """A QA report (HTML + JSON) for a part on a printer; writes no print files."""
     if output.suffix.lower() not in (".html", ".htm"):
         raise InputError(f"{output}: the report is an .html file")
     job = _job(input_, profile, output.parent if str(output.parent) else Path("."), units, scale, alpha, orient, False,
-               None, None, None, export=False, pictures=pictures, reference_cloud=cloud, report_path=output)
+               None, None, None, export=False, pictures=pictures, reference_cloud=cloud, report_path=output,
+               accept_truncated=accept_truncated)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     out.print(f"verdict   {result.verdict}")
@@ -51,15 +54,16 @@ def batch(
     units: Annotated[Units, typer.Option()] = Units.mm,
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
+    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
 ) -> None:
     """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV."""
     from printprep.batch import run_batch
 
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
-    if not output.exists() and output.parent.is_dir():
-        output.mkdir()
-    summary = run_batch(folder, profile=profile, out_dir=output, jobs=jobs, units=units.value, pictures=pictures, quiet=quiet)
+    output_folder(output)
+    summary = run_batch(folder, profile=profile, out_dir=output, jobs=jobs, units=units.value, pictures=pictures, quiet=quiet,
+                        accept_truncated=accept_truncated)
     ok = sum(1 for r in summary["rows"] if r["status"] == "printable")
     out.print(f"{len(summary['rows'])} files: {ok} printable, {len(summary['rows']) - ok} not or failed")
     out.print(f"wrote     {summary['html']}")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from printprep.errors import InputError
 
-__all__ = ["atomic_output", "check_output_path", "check_readable"]
+__all__ = ["atomic_output", "check_output_path", "check_readable", "output_folder"]
 
 
 def check_readable(path: Path) -> Path:
@@ -33,8 +33,25 @@ def check_readable(path: Path) -> Path:
     return path
 
 
+def output_folder(folder: Path) -> Path:
+    """An output folder, created with its missing parents as ``mkdir -p`` would; an InputError
+    when the path (or a parent) is a file, or the folder is not writable."""
+    folder = Path(folder) if str(folder) else Path(".")
+    for part in (folder, *folder.parents):
+        if part.exists() and not part.is_dir():
+            raise InputError(f"{part}: is a file, expected an output folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{folder}: could not create the output folder ({exc.strerror or exc})") from exc
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{folder}: output folder is not writable")
+    return folder
+
+
 def check_output_path(path: Path, *, inputs: Iterable[Path] = ()) -> Path:
-    """Refuse an output that is an input, or whose folder is missing or not writable."""
+    """Refuse an output file that is an input, is a folder, or whose folder is missing or not
+    writable (a command given an output *folder* creates it: ``output_folder``)."""
     path = Path(path)
     for src in inputs:
         if Path(src).exists() and path.exists() and path.resolve() == Path(src).resolve():

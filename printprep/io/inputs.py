@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from printprep.errors import InputError
 from printprep.io.atomic import check_readable
@@ -10,7 +11,7 @@ from printprep.io.clouds import CLOUD_EXTENSIONS, Cloud, read_cloud
 from printprep.io.meshes import MESH_EXTENSIONS, read_mesh
 from printprep.mesh import Mesh
 
-__all__ = ["read_input", "INPUT_EXTENSIONS"]
+__all__ = ["read_input", "check_complete", "INPUT_EXTENSIONS"]
 
 INPUT_EXTENSIONS = tuple(sorted(set(CLOUD_EXTENSIONS) | set(MESH_EXTENSIONS)))
 _EITHER = (".ply", ".obj", ".off")
@@ -31,6 +32,21 @@ def read_input(path: Path | str) -> tuple[Mesh | None, Cloud | None, str]:
         return mesh, None, kind
     cloud = read_cloud(path)
     return None, cloud, cloud.format
+
+
+def check_complete(path: Path, truncated: dict[str, Any] | None, *, accept: bool = False) -> None:
+    """Refuse a truncated file (an InputError, exit 4) unless ``accept`` (the reader's warning then
+    says what is missing).
+
+    A truncated file is never taken silently as a part: the facets it still holds close up into
+    something (repair fills the holes) that is not what was sent.
+    """
+    if truncated is None or accept:
+        return
+    raise InputError(
+        f"{path}: truncated {truncated['format']}: the header says {truncated['declared']:,} {truncated['unit']}, "
+        f"the file holds {truncated['held']:,}; nothing was written (--accept-truncated goes on with what is there)"
+    )
 
 
 def _has_faces(path: Path) -> bool:

@@ -104,8 +104,10 @@ def _read_stl(path: Path) -> Mesh:
         raise InputError(f"{path}: too short for a binary STL ({size} bytes, the header alone is 84)")
     warnings = []
     available = (size - 84) // 50
+    truncated = None
     if available < count:
         warnings.append(f"truncated binary STL: header says {count} triangles, the file holds {available}")
+        truncated = {"format": "binary STL", "unit": "triangles", "declared": int(count), "held": int(available)}
         count = available
     elif size != 84 + 50 * count:
         warnings.append(f"binary STL has {size - 84 - 50 * count} trailing bytes after {count} triangles (ignored)")
@@ -116,6 +118,7 @@ def _read_stl(path: Path) -> Mesh:
     with np.errstate(invalid="ignore"):  # NaN corners are refused by read_mesh, with a message
         mesh = _mesh_from_corners(rec["v"].reshape(-1, 3).astype(np.float64), path.stem)
     mesh.warnings.extend(warnings)
+    mesh.truncated = truncated
     return mesh
 
 

@@ -126,9 +126,10 @@ BYTES_PER_POINT = 4500  # peak memory of the MCA per input point (measured, benc
 
 def _available_memory() -> int | None:
     try:
-        for line in open("/proc/meminfo"):
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
     except OSError:
         return None
     return None

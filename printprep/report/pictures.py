@@ -65,9 +65,9 @@ def _simplified(mesh: Mesh, max_faces: int, solid: Any = None) -> Mesh:
     if solid is None:
         if not backend.coordinates_in_range(mesh):
             return mesh  # coordinates manifold3d must not see (validation says so)
-        solid = mesh.to_manifold()
+        solid, _ = mesh.to_manifold()
     man = solid
-    if man.status().name != "NoError" or man.volume() <= 0:
+    if man is None or man.volume() <= 0:
         return mesh
     for _ in range(SIMPLIFY_PASSES):
         man = man.simplify(SIMPLIFY_SHARE * mesh.diagonal)
