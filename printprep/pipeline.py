@@ -8,75 +8,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from printprep.errors import InputError
-from printprep.export import not_fitting_message, prepare, write_outputs
+from printprep.export import prepare, write_outputs
 from printprep.io import Cloud, check_complete, check_output_path, output_folder, read_input
+from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mesh import Mesh
-from printprep.profiles import PrinterProfile
-from printprep.repair import RepairReport, repair
+from printprep.repair import repair
 from printprep.units import to_mm_factor
 from printprep.validate import Validation, start_validation
 
 __all__ = ["Job", "JobResult", "load_part", "run_job"]
-
-Progress = Callable[[str], None]
-
-
-@dataclass
-class Job:
-    input: Path
-    profile: PrinterProfile
-    out_dir: Path
-    units: str = "mm"
-    scale: float = 1.0
-    alpha: str = "auto"
-    max_points: int | None = None
-    voxel: float | None = None
-    thickness: float | None = None
-    orientation: str = "as-is"
-    scale_to_fit: bool = False
-    report: bool = True
-    pictures: bool = True
-    export: bool = True
-    reference_cloud: Path | None = None
-    report_path: Path | None = None
-    command: str = ""
-    formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
-    accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
-
-
-@dataclass
-class JobResult:
-    job: Job
-    mesh: Mesh
-    cloud: Cloud | None
-    mca: MCAResult | None
-    repair: RepairReport | None
-    validation: Validation
-    placement: Any
-    written: list[Path] = field(default_factory=list)
-    timings: dict[str, float] = field(default_factory=dict)
-    input_info: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-
-    @property
-    def printable(self) -> bool:
-        return self.validation.printable and self.placement.fits
-
-    @property
-    def verdict(self) -> str:
-        if not self.validation.printable:
-            return "not printable: " + ", ".join(c.name for c in self.validation.failed)
-        if not self.placement.fits:
-            return "does not fit: " + not_fitting_message(self.placement, self.job.profile)
-        return "printable"
 
 
 def load_part(

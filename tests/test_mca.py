@@ -8,9 +8,18 @@ import numpy as np
 import pytest
 from trimesh.proximity import closest_point
 
+from printprep import mca as S
 from printprep.errors import InputError
-from printprep.mca import DENSE_MULTIPLE, POCKET_DEPTH, POCKET_MOUTH, POCKET_RUNGS, analyse, extract, mesh_cloud
-from printprep.mca import solid as S
+from printprep.mca import (
+    DENSE_MULTIPLE,
+    POCKET_DEPTH,
+    POCKET_MOUTH,
+    POCKET_RUNGS,
+    analyse,
+    extract,
+    manifold_repair,
+    mesh_cloud,
+)
 from printprep.mca.delaunay import PERTURBATION, _circumradii, facet_radius
 from printprep.validate import validate
 
@@ -96,7 +105,7 @@ def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
 def test_no_fins_from_manifold_resolution(seed: int) -> None:
     """Spot 20k samples on which resolving singular elements by volume alone filled slivers and dug
     out large interior tetrahedra: faces 34-36 x alpha long, surface up to 10% of the diagonal off
-    the truth (seed 11: 99th percentile 7.9%, volume -2.6%). See solid.SLIVER_SHARE, LARGE_EDGE."""
+    the truth (seed 11: 99th percentile 7.9%, volume -2.6%). See tuning.SLIVER_SHARE, LARGE_EDGE."""
     import trimesh
 
     pts, truth = surface_sample("c3d_spot.obj", 20_000, seed=seed)
@@ -301,7 +310,7 @@ def test_auto_cube_every_point_near_surface() -> None:
 
 def test_auto_cube_every_point_near_surface_seed_2() -> None:
     """Seed 2's one point farther than 0.5% (0.59%) was cut off by make_manifold's late carving; a tent
-    joins it back (solid._cover; measured 0.46%)."""
+    joins it back (manifold_repair._cover; measured 0.46%)."""
     from printprep.analysis.deviation import point_mesh_distance
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, seed=2)
@@ -336,14 +345,14 @@ def test_cover_joins_cut_off_points_back_and_stays_manifold(spot_20k) -> None:
         if not used[ring].any():
             alone = solid.copy()
             alone[around] = False
-            if len(S._singular(tri, alone, star, np.unique(tri.simplices[ring]))[0]) == 0:  # the dent is manifold
+            if len(manifold_repair._singular(tri, alone, star, np.unique(tri.simplices[ring]))[0]) == 0:  # the dent is manifold
                 used[ring] = True
                 chosen.append(int(p))
     cut = solid.copy()
     cut[star.tets(np.array(chosen))] = False
     assert len(chosen) >= 40 and closed_manifold(cut)
     assert (star.count(np.array(chosen), cut) == 0).all()
-    covered = S._cover(tri, cut, solid, star, 0.0)  # (tents among the carved simplices only)
+    covered = manifold_repair._cover(tri, cut, solid, star, 0.0)  # (tents among the carved simplices only)
     assert (star.count(np.array(chosen), covered) > 0).all()
     assert not (cut & ~covered).any()  # only fills
     assert closed_manifold(covered)
@@ -351,7 +360,7 @@ def test_cover_joins_cut_off_points_back_and_stays_manifold(spot_20k) -> None:
 
 def test_auto_cube_with_noise_every_point_near_surface() -> None:
     """With noise every point is within 0.5% of the diagonal (measured 0.39%): the points buried in the letters'
-    corners are uncovered by the tangent planes of the simplex's vertices (solid.uncover; without: 3 points, up to 1.07%)."""
+    corners are uncovered by the tangent planes of the simplex's vertices (uncover.uncover; without: 3 points, up to 1.07%)."""
     from printprep.analysis.deviation import point_mesh_distance
 
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, noise=0.0002)
@@ -439,7 +448,7 @@ def _carve_by_components(dual, alpha: float) -> np.ndarray:
 @pytest.mark.parametrize("name", ["c3d_spot.obj", "trimesh_20mm-xyz-cube.stl"])
 def test_carving_by_escape_radius_equals_components(name: str) -> None:
     """One maximum spanning tree gives the same solid as a components pass, at every alpha."""
-    from printprep.mca.solid import carve
+    from printprep.mca import carve
 
     pts, _ = surface_sample(name, 5_000)
     an = analyse(pts)
@@ -453,8 +462,8 @@ def test_escape_radii_found_for_a_range_of_alphas_are_exact_in_it(name: str) -> 
     """Auto's escape radii, found for [2, 8] spacings only (facets outside the range left out or
     contracted), carve as a components pass does at every alpha in the range, without a second
     search; and read as the full radii clamped to the range."""
-    from printprep.mca import AUTO_ESCAPE
-    from printprep.mca.solid import Dual, carve
+    from printprep.mca import AUTO_ESCAPE, carve
+    from printprep.mca.facet_graph import Dual
 
     pts, _ = surface_sample(name, 5_000)
     an = analyse(pts)  # carving for auto
@@ -476,7 +485,7 @@ def test_escape_radii_found_for_a_range_of_alphas_are_exact_in_it(name: str) -> 
 def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
     """Tent removals: fewer points deep inside, and the surface still a closed 2-manifold."""
     from printprep.analysis.deviation import point_mesh_distance
-    from printprep.mca import _compact, _perturbed
+    from printprep.mca import compact, written_points
 
     pts, truth = spot_20k
     an = analyse(pts)
@@ -493,7 +502,7 @@ def test_uncover_brings_buried_points_up_and_stays_manifold(spot_20k) -> None:
         faces = S.boundary_facets(an.tri, mask)
         assert len(S.singular_edges(faces, len(an.points))) == 0
         assert len(S.singular_vertices(faces, len(an.points))) == 0
-        mesh, _ = _compact(_perturbed(an), faces, "spot")
+        mesh, _ = compact(written_points(an.tri, an.points, an.axes), faces, "spot")
         assert mesh.to_manifold()[1] == "NoError"
         deep.append(int((point_mesh_distance(mesh, an.points) > 0.005 * truth.scale).sum()))
     assert deep[1] < deep[0] / 3, deep
@@ -540,20 +549,20 @@ def test_local_looks_leave_nothing_singular_on_the_whole_surface(mesh_name: str,
     assert len(S.singular_edges(faces, len(res.mesh.vertices))) == 0
     assert len(S.singular_vertices(faces, len(res.mesh.vertices))) == 0
     rounds = []
-    orig = S._singular
+    orig = manifold_repair._singular
 
     def counting(tri, solid, star, near):  # type: ignore[no-untyped-def]
         rounds.append(near is None)
         return orig(tri, solid, star, near)
 
-    monkeypatch.setattr(S, "_singular", counting)
+    monkeypatch.setattr(manifold_repair, "_singular", counting)
     S.make_manifold(an.tri, an.dual, S.carve(an.dual, res.alpha), alpha=res.alpha, carved=True)
     assert rounds.count(True) == 1 and len(rounds) > 3  # one whole-surface look, then local ones
 
 
 def test_singular_vertices_finds_a_pinch() -> None:
     """Two closed tetrahedron surfaces touching at one vertex: that vertex has two fans."""
-    from printprep.mca.solid import singular_vertices
+    from printprep.mca import singular_vertices
 
     tet = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
     assert len(singular_vertices(tet, 4)) == 0

@@ -27,14 +27,15 @@ from scipy.sparse.csgraph import connected_components
 
 from printprep.errors import InputError
 from printprep.mca.delaunay import Triangulation
-from printprep.mca.solid import Dual, carve, solid_components
+from printprep.mca.facet_graph import Dual
+from printprep.mca.regions import carve, solid_components
+from printprep.mca.tuning import AUTO_ESCAPE, AUTO_LADDER, PLATEAU_TOLERANCE, SIGNIFICANT_REGION
 
-__all__ = ["Spectrum", "spectrum", "parse_alpha", "critical_all_points", "critical_one_region", "auto_alpha", "AUTO_LADDER"]
+__all__ = [
+    "Spectrum", "spectrum", "parse_alpha", "rule_of", "resolve_alpha", "compared_alphas", "critical_all_points", "critical_one_region",
+    "auto_alpha", "AUTO_LADDER",
+]
 
-# Multiples of the median point spacing tried by the auto rule, smallest first.
-AUTO_LADDER = (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0, 14.0, 16.0, 20.0, 24.0, 32.0, 40.0, 48.0, 64.0, 96.0, 128.0)
-PLATEAU_TOLERANCE = 0.02  # volume may grow by at most this share to the next rung
-SIGNIFICANT_REGION = 0.01  # regions holding less of the volume do not count as shells
 
 
 @dataclass(frozen=True)
@@ -248,3 +249,40 @@ class _Regions:
 
 def _significant(volumes: np.ndarray) -> int:
     return int((volumes >= SIGNIFICANT_REGION * volumes.sum()).sum()) if len(volumes) else 0
+
+
+def rule_of(alpha: str | float) -> str | float:
+    """The alpha rule ('auto', 'median', ..., or a radius) of a user's text or number."""
+    return parse_alpha(alpha) if isinstance(alpha, str) else parse_alpha(repr(float(alpha)))
+
+
+def compared_alphas(rule: str | float, spacing: float) -> tuple[float, float]:
+    """(lo, hi): the alphas a rule carves at, for ``Dual.prepare_escape``."""
+    if rule == "auto":
+        return AUTO_ESCAPE[0] * spacing, AUTO_ESCAPE[1] * spacing
+    if isinstance(rule, float):
+        return rule, rule
+    return 0.0, np.inf
+
+
+def resolve_alpha(
+    rule: str | float, tri: Triangulation, dual: Dual, spec: Spectrum, spacing: float, meanwhile: Callable[[float], Any] | None = None
+) -> tuple[float, str, dict[str, Any]]:
+    """(alpha, the rule's name, the rule's figures) for a rule of ``rule_of``; a number outside the spectrum is an InputError."""
+    extra: dict[str, Any] = {}
+    if rule == "auto":
+        choice = auto_alpha(tri, dual, spacing, spec, meanwhile)
+        extra = {"ladder": choice.ladder, "multiple_of_spacing": choice.multiple, "plateau": choice.plateau, "early": choice.early}
+        return choice.alpha, "auto", extra
+    if rule == "median":
+        return spec.median, "median", extra
+    if rule == "all-points":
+        return critical_all_points(tri), "all-points", extra
+    if rule == "one-region":
+        return critical_one_region(tri, spec), "one-region", extra
+    if isinstance(rule, str) and rule.startswith("q"):
+        return spec.quantile(float(rule[1:])), rule, extra
+    alpha = float(rule)
+    if not (spec.min <= alpha <= spec.max):
+        raise InputError(f"alpha {alpha:g} is outside the spectrum {spec.describe()} of this cloud (a radius in the cloud's units)")
+    return alpha, "value", extra

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from printprep.errors import BackendError, InputError
+from printprep.mca.tuning import NORMAL_NEIGHBOURS, PERTURBATION
 
 __all__ = ["Triangulation", "triangulate", "measure", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
 
@@ -38,9 +39,7 @@ ENGINES = ("auto", "qhull", "tetgen")
 ENGINE_NAMES = {"qhull": "Qhull (scipy)", "tetgen": "TetGen (MeshPy)"}
 ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
-PERTURBATION = 1e-6  # x the cloud's half-extent, see ``triangulate``
 PERTURBATION_SEED = 20240516
-NORMAL_NEIGHBOURS = 16  # points in each tangent plane (Triangulation.normals); cube 20k, 6 seeds, points over 0.5% (creases by the nearest sample): 8: 46, 12 and 16: 17, 24: 22
 
 
 Measures = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # radius, size, flat, positive (``Triangulation``)
@@ -62,14 +61,14 @@ class Triangulation:
     spacing : float, median distance from a point to its nearest neighbour, cloud units
     normals : (n, 3) float64 or None, unit normal of the plane through each point's NORMAL_NEIGHBOURS
         nearest points (principal components; unoriented); 3D only, computed beside Qhull or by
-        ``ensure_normals`` (``solid.outward_normals`` orients them)
+        ``ensure_normals`` (``tangent_planes.outward_normals`` orients them)
     near : (n, NORMAL_NEIGHBOURS) int32 or None, those neighbours, nearest first (the point itself)
     roughness : (n,) float32 or None, how far those neighbours are from lying in one plane (``point_normals``)
     radius : (t,) float64, circumradius in cloud units; inf for flat simplices
     size : (t,) float64, area or volume in cloud units
     flat : (t,) bool
     positive : (t,) bool, the simplex's vertices in positive order (counter-clockwise in 2D); orients
-        boundary facets without geometry (``solid.boundary_facets``)
+        boundary facets without geometry (``boundary.boundary_facets``)
 
     The last four are the simplices' measures, computed by ``measure`` (``triangulate`` does unless
     told not to).
@@ -204,7 +203,7 @@ def triangulate(
     def beside() -> tuple[float, tuple[np.ndarray, np.ndarray, np.ndarray] | None]:
         tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
         spacing = median_spacing(coords, tree)
-        # the points' tangent planes, for the solid's creases (solid.creases): 270k points, 2 s of the
+        # the points' tangent planes, for the solid's creases (creases.py): 270k points, 2 s of the
         # other core while Qhull runs 9 s on this one. TetGen holds the GIL: after it, they would add
         # those 2 s, so they are left to ensure_normals, beside auto alpha's spanning tree.
         normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 and engine == "qhull" else None

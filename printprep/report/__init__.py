@@ -22,7 +22,7 @@ from printprep.report.html import render_html
 from printprep.report.pictures import picture_mesh, render_views
 
 if TYPE_CHECKING:  # pragma: no cover
-    from printprep.pipeline import JobResult
+    from printprep.job import JobResult
 
 __all__ = ["Analyses", "analyse_part", "build_report", "write_report", "reference_points", "REPORT_SCHEMA", "EXPLAIN"]
 

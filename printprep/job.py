@@ -1,0 +1,71 @@
+"""What one job is asked to do (``Job``) and what it gave (``JobResult``): the data that
+``pipeline.run_job`` fills in and ``report`` and ``batch`` read."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from printprep.export import not_fitting_message
+from printprep.io import Cloud
+from printprep.mca import MCAResult
+from printprep.mesh import Mesh
+from printprep.profiles import PrinterProfile
+from printprep.repair import RepairReport
+from printprep.validate import Validation
+
+__all__ = ["Job", "JobResult", "Progress"]
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class Job:
+    input: Path
+    profile: PrinterProfile
+    out_dir: Path
+    units: str = "mm"
+    scale: float = 1.0
+    alpha: str = "auto"
+    max_points: int | None = None
+    voxel: float | None = None
+    thickness: float | None = None
+    orientation: str = "as-is"
+    scale_to_fit: bool = False
+    report: bool = True
+    pictures: bool = True
+    export: bool = True
+    reference_cloud: Path | None = None
+    report_path: Path | None = None
+    command: str = ""
+    formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
+    accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
+
+
+@dataclass
+class JobResult:
+    job: Job
+    mesh: Mesh
+    cloud: Cloud | None
+    mca: MCAResult | None
+    repair: RepairReport | None
+    validation: Validation
+    placement: Any
+    written: list[Path] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    input_info: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def printable(self) -> bool:
+        return self.validation.printable and self.placement.fits
+
+    @property
+    def verdict(self) -> str:
+        if not self.validation.printable:
+            return "not printable: " + ", ".join(c.name for c in self.validation.failed)
+        if not self.placement.fits:
+            return "does not fit: " + not_fitting_message(self.placement, self.job.profile)
+        return "printable"

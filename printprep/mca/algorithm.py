@@ -1,0 +1,399 @@
+"""The MCA's steps in order: ``analyse`` (steps 1-3, once per cloud) and ``extract`` (steps 3-5, per alpha).
+
+What runs beside what
+---------------------
+This machine has two cores, and numpy, scipy and Qhull release the GIL; so these pairs run at once,
+one on a thread (``beside``), and this is the only list of them:
+
+=====================================================  ==========================================================
+on this core                                           on the other
+=====================================================  ==========================================================
+Qhull's Delaunay (``delaunay.triangulate``)            the point spacing and tangent planes; the report's imports
+the escape radii's spanning tree (``Dual``)            circumradii, spectrum, sample gaps and crease sides
+auto alpha counts the plateau's regions (alpha.py)     the pockets of the alpha it proposes (``_pockets_and_normals``)
+the pockets (``pockets.pockets``)                      the carved solid's boundary normals, then the vertex star
+uncover and the boundary facets                        the solid's regions (uncover never splits one)
+=====================================================  ==========================================================
+
+Each pair gives the same result as running one after the other (the face hashes of
+benchmarks/face_hashes.py do not change).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+
+from printprep.errors import InputError
+from printprep.io.clouds import merge_duplicates
+from printprep.mca.alpha import Spectrum, compared_alphas, resolve_alpha, rule_of, spectrum
+from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_normals_after, compact, written_points
+from printprep.mca.creases import creases
+from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
+from printprep.mca.facet_graph import Dual, dual_graph
+from printprep.mca.manifold_repair import VertexStar, make_manifold
+from printprep.mca.planar import extrude, sheet_faces
+from printprep.mca.pockets import pockets
+from printprep.mca.points import check_cloud
+from printprep.mca.regions import carve, drop_small_regions, fill_voids, paper_solid, solid_components
+from printprep.mca.tangent_planes import gaps_and_sides, outward_normals
+from printprep.mca.tuning import (
+    BRIDGING_MULTIPLE,
+    CREASE_CLEARANCE,
+    CREASE_REACH,
+    CREASE_ROUGHNESS,
+    DENSE_MULTIPLE,
+    PLANAR_TOLERANCE,
+    POCKET_DEPTH,
+    POCKET_MOUTH,
+    POCKET_RUNGS,
+    REGION_SHARE,
+    UNCOVER_DEPTH,
+    UNCOVER_DEPTH_SPARSE,
+    UNCOVER_HEIGHT,
+    UNCOVER_RADIUS,
+)
+from printprep.mca.uncover import uncover
+from printprep.mesh import Mesh
+
+__all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside"]
+
+Progress = Callable[[str], None]
+T = TypeVar("T")
+U = TypeVar("U")
+
+
+def beside(other: Callable[[], T], here: Callable[[], U]) -> tuple[T, U]:
+    """(``other()``, ``here()``), ``other`` run on a thread (the other core) while ``here`` runs on this one."""
+    with ThreadPoolExecutor(1) as pool:
+        there = pool.submit(other)
+        mine = here()
+        return there.result(), mine
+
+
+@dataclass
+class MCAResult:
+    """What ``mesh_cloud`` built and how.
+
+    ``mesh`` is in the cloud's units. ``closed`` says whether the surface is a
+    closed 2-manifold (always true for the solid rules with a 3D cloud, or a plate).
+    """
+
+    mesh: Mesh
+    point_index: np.ndarray
+    rule: str
+    alpha: float
+    solid_rule: bool
+    planar: bool
+    spectrum: dict[str, float]
+    n_points: int
+    n_simplices: int
+    n_flat: int
+    spacing: float
+    delaunay: str = "qhull"  # the program that triangulated: qhull or tetgen (see delaunay_engine)
+    timings: dict[str, float] = field(default_factory=dict)
+    stats: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Analysis:
+    """Steps 1-3 of the MCA, computed once and shared by every alpha tried.
+
+    ``gap``, ``sides`` and ``star``: what the solid's steps need whatever alpha is (``tangent_planes.sample_gap``
+    for pockets and creases, ``tangent_planes.crease_sides``, ``manifold_repair.VertexStar``): the first two for
+    3D clouds analysed for carving, the star once a dense cloud's pockets were carved."""
+
+    points: np.ndarray
+    planar: bool
+    axes: np.ndarray
+    tri: Any
+    dual: Dual
+    spec: Spectrum
+    spacing: float
+    timings: dict[str, float]
+    gap: np.ndarray | None = None
+    sides: tuple[np.ndarray, np.ndarray] | None = None
+    star: VertexStar | None = None
+
+
+@contextmanager
+def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
+    t = time.perf_counter()
+    yield
+    timings[stage] = time.perf_counter() - t
+
+
+def analyse(
+    points: np.ndarray,
+    *,
+    planar_tolerance: float = PLANAR_TOLERANCE,
+    progress: Progress | None = None,
+    meanwhile: Callable[[], object] | None = None,
+    carving: bool = True,
+    alpha: str | float = "auto",
+) -> Analysis:
+    """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3).
+
+    ``meanwhile`` runs in a thread while Qhull triangulates (see ``triangulate``). ``carving``:
+    the solid rules will carve (``uses_solid``), so the widest passages to the outside
+    (``Dual.escape``, a spanning tree on this core) are found now, while the other core
+    measures the simplices and builds ``Analysis.gap`` and ``sides``; otherwise the passages
+    are found when first carved. ``alpha``: the rule ``extract`` will be given; the passages are
+    found for the alphas it compares only (auto's: AUTO_ESCAPE; a number: itself), and for
+    every alpha when another is carved later."""
+    say = progress or (lambda _: None)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if not np.isfinite(points).all():
+        raise InputError("the cloud holds NaN or infinite coordinates; read it with read_cloud, which drops them")
+    points, _ = merge_duplicates(points)
+    check_cloud(points)
+    timings: dict[str, float] = {}
+    with _timed(timings, "delaunay"):  # step 1, planarity; step 2, the Delaunay
+        centre, axes, thin = plane_frame(points)
+        planar = thin <= planar_tolerance
+        say("Delaunay triangulation" + (" (planar cloud, 2D)" if planar else ""))
+        tri = triangulate(points, planar=planar, frame=(centre, axes), meanwhile=meanwhile, measured=False)
+    with _timed(timings, "radii"):  # step 2, the circumradii; step 3, the spectrum
+        say("circumradii and the alpha spectrum")
+        dual = dual_graph(tri)  # on both cores
+
+        def escape() -> None:
+            if carving:
+                dual.prepare_escape(*compared_alphas(rule_of(alpha), tri.spacing))
+
+        (spec, gap, sides), _ = beside(functools.partial(_measures, tri, carving), escape)
+    return Analysis(points, planar, axes, tri, dual, spec, tri.spacing, timings, gap, sides)
+
+
+def uses_solid(alpha: str | float, solid: bool | None) -> bool:
+    """Whether ``extract`` builds the solid: asked for, or by default for alpha 'auto'."""
+    if solid is not None:
+        return solid
+    return isinstance(alpha, str) and rule_of(alpha) == "auto"
+
+
+def mesh_cloud(
+    points: np.ndarray,
+    *,
+    planar_tolerance: float = PLANAR_TOLERANCE,
+    progress: Progress | None = None,
+    meanwhile: Callable[[], object] | None = None,
+    **options: Any,
+) -> MCAResult:
+    """Mesh a cloud (n, 3) with the MCA; ``options`` are those of ``extract``."""
+    alpha = options.get("alpha", "auto")
+    carving = uses_solid(alpha, options.get("solid"))
+    an = analyse(points, planar_tolerance=planar_tolerance, progress=progress, meanwhile=meanwhile, carving=carving, alpha=alpha)
+    return extract(an, progress=progress, **options)
+
+
+def extract(
+    an: Analysis,
+    *,
+    alpha: str | float = "auto",
+    solid: bool | None = None,
+    hole_threshold: float = 0.0,
+    region_threshold: float | None = None,
+    thickness: float | None = None,
+    progress: Progress | None = None,
+    name: str = "part",
+) -> MCAResult:
+    """Steps 3-5 of the MCA for one alpha: the surface of the chosen simplices.
+
+    Parameters
+    ----------
+    alpha : 'auto' | 'median' | 'all-points' | 'one-region' | 'qX' | float
+        The rule or radius (cloud units).
+    solid : bool, optional
+        Carve from outside and make the surface a closed 2-manifold. Default: True
+        for 'auto', False for the paper's rules (the paper's surface, exactly).
+    hole_threshold, region_threshold : float
+        Fill enclosed voids up to this volume; drop regions below this volume
+        (MATLAB's HoleThreshold and RegionThreshold), in cloud units cubed.
+    thickness : float, optional
+        Planar clouds: extrude the 2D shape into a closed plate this thick.
+    """
+    say = progress or (lambda _: None)
+    rule = rule_of(alpha)
+    solid_rule = uses_solid(rule, solid)
+    timings = dict(an.timings)
+    with _timed(timings, "alpha"):  # step 3: alpha from the spectrum
+        say("choosing alpha")
+        value, rule_name, extra, proposed = _choose_alpha(an, rule, solid_rule)
+    with _timed(timings, "manifold"):  # step 4: the kept simplices
+        if solid_rule:
+            say("carving the solid and resolving singular edges and vertices")
+            mask, facets, stats = _solid(an, value, rule_name == "auto" and an.tri.dim == 3 and _dense(an, value), proposed, region_threshold)
+        else:
+            mask, facets, stats = _paper_shape(an, value, hole_threshold, region_threshold)
+    with _timed(timings, "boundary"):  # step 5: the faces no two kept simplices share
+        facets = boundary_facets(an.tri, mask) if facets is None else facets
+        mesh, index, warnings = _surface(an, mask, facets, thickness, name)
+    if len(mesh.faces) == 0:
+        raise InputError(
+            f"alpha {value:g} keeps no {'tetrahedra' if an.tri.dim == 3 else 'triangles'}; choose a larger alpha in {an.spec.describe()}"
+        )
+    stats = {**extra, **stats, **_coverage(an, mask, facets)}
+    if solid_rule and an.tri.dim == 3:
+        _explain_open_scan(stats, warnings, extra, len(an.points))
+    return MCAResult(
+        mesh=mesh, point_index=index, rule=rule_name, alpha=value, solid_rule=solid_rule, planar=an.planar,
+        spectrum={"min": an.spec.min, "median": an.spec.median, "max": an.spec.max}, n_points=len(an.points),
+        n_simplices=an.tri.n_simplices, n_flat=int(an.tri.flat.sum()), spacing=an.spacing, delaunay=an.tri.engine,
+        timings=timings, stats=stats, warnings=warnings,
+    )
+
+
+# -- the steps ---------------------------------------------------------------------------------------
+def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[float, str, dict[str, Any], Any]:
+    """(alpha, rule name, the rule's figures, (alpha, pockets and normals) proposed early by auto, or None)."""
+    if solid_rule and an.tri.dim == 3 and an.gap is None:  # analysed without carving in mind
+        an.gap, an.sides = _ahead(an.tri)
+    # the pockets of the alpha auto's plateau proposes are carved while its regions are counted
+    early = functools.partial(_pockets_and_normals, an) if solid_rule and rule == "auto" and an.tri.dim == 3 else None
+    value, rule_name, extra = resolve_alpha(rule, an.tri, an.dual, an.spec, an.spacing, early)
+    proposed = extra.pop("early", None)
+    return value, rule_name, extra, proposed
+
+
+def _solid(
+    an: Analysis, alpha: float, dense: bool, proposed: Any, region_threshold: float | None
+) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
+    """The solid rules: carve from outside; for a dense cloud, pockets and creases; the 2-manifold repair;
+    uncover; small regions dropped. (mask, its boundary facets if no region was dropped, stats)."""
+    tri, dual = an.tri, an.dual
+    stats: dict[str, Any] = {}
+    mask = carve(dual, alpha)
+    normals = None
+    if dense:
+        step = proposed[1] if proposed is not None and proposed[0] == alpha else _pockets_and_normals(an, alpha)
+        assert step is not None  # (a dense cloud's)
+        pocket, sums = step
+        carved, mask = mask, mask & ~pocket
+        # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
+        normals = outward_normals(tri, boundary_normals_after(tri, sums, carved, mask))
+        mask, creased = creases(tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing,
+                                max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
+        stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
+    mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=True, star=an.star)
+
+    def uncovered() -> tuple[np.ndarray, int, np.ndarray]:
+        out, count = mask, 0
+        if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
+            out, count = uncover(
+                tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
+                max_height=UNCOVER_HEIGHT * alpha, normals=normals, max_roughness=CREASE_ROUGHNESS,
+            )
+        return out, count, boundary_facets(tri, out)  # the surface, for when no region is dropped (the usual case)
+
+    regions, (mask, count, surface) = beside(functools.partial(solid_components, dual, mask), uncovered)
+    min_region = float(tri.size[mask].sum()) * REGION_SHARE if region_threshold is None else region_threshold
+    mask, dropped = drop_small_regions(dual, mask, tri.size, min_region, components=regions)
+    stats.update(simplices_flipped=flipped, simplices_uncovered=count, regions_dropped=dropped)
+    return mask, None if dropped else surface, stats
+
+
+def _paper_shape(an: Analysis, alpha: float, hole_threshold: float, region_threshold: float | None) -> tuple[np.ndarray, None, dict[str, Any]]:
+    """The paper's rule: the simplices with circumradius <= alpha, with MATLAB's hole and region thresholds."""
+    mask = paper_solid(an.tri, alpha)
+    stats: dict[str, Any] = {}
+    if hole_threshold > 0:
+        mask = fill_voids(an.dual, mask, max_size=hole_threshold, size=an.tri.size)
+    if region_threshold:
+        mask, stats["regions_dropped"] = drop_small_regions(an.dual, mask, an.tri.size, region_threshold)
+    return mask, None, stats
+
+
+def _surface(an: Analysis, mask: np.ndarray, facets: np.ndarray, thickness: float | None, name: str) -> tuple[Mesh, np.ndarray, list[str]]:
+    """The mesh of the boundary facets (a planar cloud: its triangles, or a plate ``thickness`` thick)."""
+    moved = written_points(an.tri, an.points, an.axes)
+    vertices, faces, warnings = moved, facets, []
+    if an.tri.dim == 2:
+        faces = sheet_faces(an.tri.simplices, an.tri.coords, mask)
+        if thickness is not None:
+            if thickness <= 0 or not np.isfinite(thickness):
+                raise InputError(f"--thickness {thickness:g} must be a positive length")
+            vertices, faces = extrude(moved, faces, facets, np.cross(an.axes[0], an.axes[1]), thickness)
+        else:
+            warnings.append(
+                "the cloud is planar: the result is a flat sheet with no volume; give --thickness to extrude it into a printable plate"
+            )
+    mesh, index = compact(vertices, faces, name)
+    return mesh, index, warnings
+
+
+def _coverage(an: Analysis, mask: np.ndarray, facets: np.ndarray) -> dict[str, Any]:
+    on_surface = np.zeros(len(an.points), bool)
+    on_surface[facets.ravel()] = True
+    touched = np.zeros(len(an.points), bool)
+    touched[an.tri.simplices[mask].ravel()] = True
+    return {"kept_simplices": int(mask.sum()), "solid_volume": float(an.tri.size[mask].sum()),
+            "points_on_surface": float(on_surface.mean()), "points_missed": int((~touched).sum())}
+
+
+def _dense(an: Analysis, alpha: float) -> bool:
+    return alpha <= DENSE_MULTIPLE * an.spacing
+
+
+def _pockets_and_normals(an: Analysis, alpha: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(pockets, the carved solid's boundary normals) of a dense cloud at ``alpha``; None for a sparse one.
+    The normals and the vertex star (``an.star``) are built on the other core while the pockets are carved."""
+    if not _dense(an, alpha):
+        return None
+    tri = an.tri
+    rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < alpha]
+    carved = carve(an.dual, alpha)
+
+    def normals_and_star() -> np.ndarray:
+        sums = boundary_normals(tri, carved)
+        if an.star is None:
+            an.star = VertexStar(tri)
+        return sums
+
+    sums, pocket = beside(normals_and_star, lambda: pockets(tri, an.dual, alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=an.gap))
+    return pocket, sums
+
+
+def _measures(tri: Any, carving: bool) -> tuple[Spectrum, np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+    """What ``analyse`` computes beside the spanning tree (on the other core, and on both where the
+    tree waits for memory): the measures, the spectrum, and for carving in 3D ``_ahead``'s. At 270k
+    points 0.84 s against the tree's 1.35 s; confined to one core, 1.41 s against 1.2 s."""
+    measure(tri)
+    gap, sides = _ahead(tri) if carving and tri.dim == 3 else (None, None)
+    return spectrum(tri), gap, sides
+
+
+def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """What the solid's steps need whatever alpha is: the sample gaps (pockets, creases) and the
+    simplices' nearest tangent planes (creases); and the planes themselves, if the triangulation
+    left them (TetGen)."""
+    ensure_normals(tri)
+    return gaps_and_sides(tri, CREASE_ROUGHNESS)
+
+
+def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
+    missed = stats["points_missed"]
+    if extra and not extra.get("plateau", True):
+        warnings.append(
+            "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
+            "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
+        )
+    elif extra and extra.get("multiple_of_spacing", 0) > BRIDGING_MULTIPLE:
+        warnings.append(
+            f"the cloud only sealed at alpha = {extra['multiple_of_spacing']:.0f} x the point spacing: it has holes much larger "
+            "than its sampling (an unscanned base or side), and the solid bridges them and concavities with large flat "
+            "faces; check the deviation in the report, or choose a smaller alpha with 'printprep alphas' and --solid"
+        )
+    elif missed > 0.01 * n:
+        warnings.append(
+            f"{missed} of {n} points ({missed / n:.1%}) lie outside the solid: the cloud may be an open scan "
+            "(one view) or hold outliers; compare alphas with 'printprep alphas'"
+        )

@@ -1,0 +1,64 @@
+"""Creases: what lies outside the samples' tangent planes, for dense clouds.
+
+Takes a solid mask and the outward point normals (``tangent_planes.outward_normals``); carves, from
+the boundary in, the simplices that lie outside the tangent plane of their nearest sample, where an
+alpha ball cannot reach (the floor of a groove meeting its wall). ``make_manifold`` runs after.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from printprep.mca.boundary import boundary_simplices, distinct
+from printprep.mca.delaunay import Triangulation
+from printprep.mca.tangent_planes import crease_sides, sample_gap
+
+__all__ = ["creases"]
+
+
+def creases(
+    tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
+    max_roughness: float, gap: np.ndarray | None = None, sides: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, int]:
+    """Carve, from the boundary in, the solid simplices that lie outside the surface the samples span.
+
+    An alpha ball cannot enter a concave crease (the floor of a groove meeting its wall, an
+    engraved letter's corner) further than its radius: the simplices there join samples of
+    both faces and are as small as the solid's own, so no alpha and no pocket tells them from
+    the solid. What does is the samples' tangent planes: a simplex whose centroid lies more
+    than ``clearance`` (cloud units) outside the tangent plane of its vertex nearest to the
+    centroid (``outward_normals``) is outside the surface. A vertex whose neighbourhood is flat
+    (``tri.roughness`` under ``max_roughness``) is preferred: at a crease or corner the 16 points
+    span two or three faces and their plane is neither. And a cloud whose neighbourhoods are
+    mostly not flat is too coarse for tangent planes: its 16 points span the whole object
+    (creases carved half of an 8-point cube), so it gets no creases. (The nearest sample in the
+    whole cloud did as well as the nearest vertex, and cost a KD-tree search, 0.4 s at 270k
+    points.) Removed from the boundary in, round by round; only within ``reach`` of its nearest
+    vertex (``sample_gap``), since far from the samples a tangent plane says nothing (without it,
+    tunnels 12% of the diagonal deep into the 20 mm cube). Returns (solid, simplices removed);
+    ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``; ``sides``: ``crease_sides(tri,
+    max_roughness)``; if already computed.
+    """
+    assert tri.roughness is not None and tri.normals is not None
+    if not np.median(tri.roughness) < max_roughness:
+        return solid, 0
+    vectors, valid = normals
+    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
+    solid = solid.copy()
+    lo = clearance / tri.scale
+    cand = distinct(boundary_simplices(tri, solid)[0])
+    removed = 0
+    while len(cand):
+        cand = cand[solid[cand] & ~tri.flat[cand]]
+        near = sample_gap(tri, cand) if gap is None else gap[cand]
+        cand = cand[near <= reach]
+        q, side = crease_sides(tri, max_roughness, cand) if sides is None else (sides[0][cand], sides[1][cand])
+        outside = valid[q] & (side * turned[q] > lo)
+        go = cand[outside]
+        if len(go) == 0:
+            break
+        solid[go] = False
+        removed += len(go)
+        nxt = tri.neighbors[go].ravel()
+        cand = np.unique(nxt[nxt >= 0])
+    return solid, removed

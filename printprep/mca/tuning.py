@@ -1,0 +1,60 @@
+"""Every tuned constant of the MCA, grouped by the step it tunes, each with what was measured.
+
+Lengths are multiples of the cloud's median point spacing unless said otherwise. The sweeps that chose
+them (every value tried, on which clouds, with which result) are in benchmarks/README.md, "How the
+MCA's constants were chosen"; a change here is measured there again, on shapes it was not tuned on.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS",
+    "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
+    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_REACH", "CREASE_ROUGHNESS",
+    "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
+]
+
+# -- the cloud (points.py) and the Delaunay step (delaunay.py) ------------------------------------
+PLANAR_TOLERANCE = 1e-4  # PCA thickness / bounding-box diagonal below which a cloud is planar (2D)
+BYTES_PER_POINT = 4500  # peak memory of the MCA per input point (measured at 270k and 1M points)
+PERTURBATION = 1e-6  # x the cloud's half-extent: at 1e-10 four samples of a flat face made flat tetrahedra (fins)
+NORMAL_NEIGHBOURS = 16  # points in each tangent plane; cube 20k, 6 seeds, points over 0.5%: 8 -> 46, 12 and 16 -> 17, 24 -> 22
+
+# -- choosing alpha (alpha.py) ----------------------------------------------------------------------
+# The auto rule's ladder, smallest first: the first rung whose solid stops growing is taken.
+AUTO_LADDER = (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0, 14.0, 16.0, 20.0, 24.0, 32.0, 40.0, 48.0, 64.0, 96.0, 128.0)
+PLATEAU_TOLERANCE = 0.02  # the volume may grow by at most this share to the next rung (a plateau)
+SIGNIFICANT_REGION = 0.01  # regions holding less of the volume do not count as shells on the plateau
+DENSE_MULTIPLE = 6.0  # sealed within this: dense all round, gets pockets, creases, the half-spacing uncover (more dug into b9, bunnies)
+BRIDGING_MULTIPLE = 12.0  # sealed only above this: large holes were bridged, and the user is told
+REGION_SHARE = 0.001  # the solid rules drop regions holding less than this share of the volume
+
+# -- pockets (pockets.py), dense clouds ------------------------------------------------------------
+# carved at each rung below alpha; a piece within POCKET_DEPTH x the rung of the samples, holding at most
+# POCKET_MOUTH x the rung x its opening's area. Spot 20k (14 seeds) + cube 20k: the half spacings with 2.25
+# and 2.75: 14 points over 0.5% of the diagonal; every other rung: 164; every quarter: 14 at 4x the time
+POCKET_RUNGS = (2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5)
+POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0  # depth 1 or mouth 0.5: worse; 2 or 2: the same
+# the alphas (spacings) auto compares on a dense cloud, for which the escape radii are found first
+AUTO_ESCAPE = (min(AUTO_LADDER[0], POCKET_RUNGS[0]), 8.0)
+
+# -- creases (creases.py), dense clouds -------------------------------------------------------------
+# carved: a simplex within CREASE_REACH of a sample whose centroid lies over CREASE_CLEARANCE outside the
+# tangent plane of its nearest vertex (a flat one, roughness under CREASE_ROUGHNESS, preferred)
+CREASE_CLEARANCE = 0.1  # cube 20k, 6 seeds: surface p99 0.53-0.56% without creases -> 0.31-0.36%; 0.25: more points left over
+CREASE_REACH = 3.0  # without a reach, tunnels 12% of the diagonal deep into the cube; 2: p99 up to 0.38%
+CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no creases (a few dozen points)
+
+# -- the 2-manifold repair (manifold_repair.py) --------------------------------------------------------
+LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only (an end for fixes that undo each other)
+# a flip costs a simplex's volume, but at least SLIVER_SHARE of the regular simplex on its longest edge; the
+# last resort spares simplices with an edge over LARGE_EDGE x alpha. Spot 20k, 14 seeds: surface p99 2.8% and
+# 7.9% on two seeds by volume alone, 0.40% and 0.37% with both
+SLIVER_SHARE = 1e-3
+LARGE_EDGE = 4.0  # x alpha, not the spacing
+
+# -- uncover (uncover.py) ---------------------------------------------------------------------------------
+# an apex deeper than UNCOVER_DEPTH (UNCOVER_DEPTH_SPARSE: clouds not dense) and at most UNCOVER_HEIGHT x alpha
+# under a boundary facet, of a simplex whose circumradius exceeds UNCOVER_RADIUS. Spot 20k (14 seeds) and the
+# cube 20k: depth 0.5 instead of 1: points over 0.5% 36 -> 20 and 257 -> 93; a height of 1 x alpha: cube p99 0.59 -> 0.88%
+UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 0.5, 1.5

@@ -1,0 +1,109 @@
+"""Uncover: expose the points a solid buries under its surface.
+
+Takes a solid whose boundary is a closed 2-manifold; removes boundary simplices that bridge over a
+buried sample, each removal replacing one face by the three through the sample: the boundary stays
+a closed 2-manifold, and no region is split (``regions.drop_small_regions(components=...)`` relies on it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from printprep.mca.boundary import boundary_simplices, distinct, facet_size, open_facets
+from printprep.mca.delaunay import FACET_OTHERS, Triangulation
+
+__all__ = ["uncover"]
+
+
+def _ray_hits(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(k,) whether each ray origin + t direction, t > 0, meets its triangle (k, 3, 3) (Moller-Trumbore)."""
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    h = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    inv = 1.0 / np.where(det != 0, det, np.inf)
+    o = origin - triangles[:, 0]
+    u = inv * np.einsum("ij,ij->i", o, h)
+    q = np.cross(o, e1)
+    v = inv * np.einsum("ij,ij->i", direction, q)
+    t = inv * np.einsum("ij,ij->i", e2, q)
+    return (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+
+
+def uncover(
+    tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000,
+    normals: tuple[np.ndarray, np.ndarray] | None = None, max_roughness: float = np.inf,
+) -> tuple[np.ndarray, int]:
+    """Remove the boundary simplices that bridge over points lying under the surface.
+
+    A global alpha bridges creases and grooves narrower than itself, and the points
+    sampled at their bottom stay buried inside the solid. A solid simplex with one
+    boundary facet whose opposite vertex (its apex) is not on the surface is removed
+    when it is larger than the sampling (circumradius above ``min_radius``) and its apex
+    lies more than ``depth`` and at most ``max_height`` under the facet (cloud units):
+    the facet becomes the tent through the apex, which keeps a closed 2-manifold closed
+    and manifold. Removals in one round share no vertex, so they cannot interfere; the
+    deepest go first. No flat simplex is ever exposed. With ``normals`` (``outward_normals``),
+    the apex must also lie under the facet along its own normal: a sample on a face next to
+    a convex edge lies under the plane of a facet that cuts the edge, and exposing it cut the
+    edge deeper (the 20 mm cube at 20k points: 162 of its 170 removals cut into the part; surface
+    p99 0.41 -> 0.33%). An apex whose neighbourhood is not flat (``tri.roughness`` at least
+    ``max_roughness``: within two spacings of an edge or corner) has no normal of its own to go by;
+    it is exposed when the simplex's centroid lies above the (outward) tangent plane of one of its
+    vertices. That finds the points buried in the corners of the cube's engraved letters: points
+    farther than 0.5% of the diagonal from the surface 14 -> 5 (20k, 6 seeds), 5 -> 0 with noise,
+    4 -> 0 at 50k, 3 -> 1 at 100k; surface p99 0.31-0.33% -> 0.31-0.36%; Spot unchanged. (Without
+    the plane test, rough apexes exposed at convex edges too: p99 up to 0.38%.) Returns (solid,
+    simplices removed).
+
+    A removal never splits the solid: the apex is on no boundary face, so every simplex round
+    it is solid, and any two of the removed simplex's solid neighbours share an edge through
+    the apex, round which they stay joined (``drop_small_regions(components=...)`` relies on it).
+    """
+    s, nb_all = tri.simplices, tri.neighbors
+    solid = solid.copy()
+    t_b, j_b = boundary_simplices(tri, solid)
+    on_surface = np.zeros(len(tri.coords), bool)
+    on_surface[s[t_b[:, None], FACET_OTHERS[tri.dim][j_b]].ravel()] = True
+    cand = distinct(t_b)
+    lo, hi = depth / tri.scale, max_height / tri.scale
+    removed = 0
+    for _ in range(max_rounds):
+        cand = cand[solid[cand] & (tri.radius[cand] > min_radius) & ~tri.flat[cand]]
+        open_ = open_facets(tri, solid, cand)
+        j = np.argmax(open_, axis=1)
+        ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]]
+        cand, j, open_ = cand[ok], j[ok], open_[ok]
+        exposes_flat = (~open_ & np.append(tri.flat, False)[tri.across[cand]]).any(axis=1)
+        cand, j = cand[~exposes_flat], j[~exposes_flat]
+        facet = tri.coords[s[cand[:, None], FACET_OTHERS[tri.dim][j]]]
+        area = facet_size(facet)
+        height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
+        deep = (height > lo) & (height <= hi)
+        cand, height = cand[deep], height[deep]
+        if normals is not None:
+            assert tri.roughness is not None
+            apex = s[cand, j[deep]]
+            under = normals[1][apex] & _ray_hits(tri.coords[apex], normals[0][apex], facet[deep])
+            # a rough apex (at a corner its neighbours span three faces: its normal is none of theirs) instead
+            # when the simplex lies outside a tangent plane of one of its vertices, as in a groove's corner
+            # (at a convex edge or corner it lies inside them all)
+            rough = tri.roughness[apex] >= max_roughness
+            corners = s[cand[rough]]
+            rise = np.einsum("tkj,tkj->tk", tri.coords[corners].mean(axis=1)[:, None] - tri.coords[corners], normals[0][corners])
+            under[rough] |= (normals[1][corners] & (rise > 0)).any(axis=1)
+            cand, height = cand[under], height[under]
+        if len(cand) == 0:
+            break
+        # an independent set: each vertex goes to its deepest candidate
+        rank = np.empty(len(cand), np.int64)
+        rank[np.argsort(-height, kind="stable")] = np.arange(len(cand))
+        owner = np.full(len(tri.coords), len(cand))
+        np.minimum.at(owner, s[cand].ravel(), np.repeat(rank, s.shape[1]))
+        chosen = (owner[s[cand]] == rank[:, None]).all(axis=1)
+        go = cand[chosen]
+        solid[go] = False
+        on_surface[s[go].ravel()] = True
+        removed += len(go)
+        nxt = nb_all[go].ravel()
+        cand = np.unique(np.concatenate([cand[~chosen], nxt[nxt >= 0]]))
+    return solid, removed
