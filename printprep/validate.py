@@ -21,7 +21,7 @@ from printprep import backend
 from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas, face_tetrahedra
 
-__all__ = ["Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+__all__ = ["scan_check", "Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
 SCHEMA_VERSION = "printprep.validation/2"  # 2: metrics.holes (boundary loops, counted in-process) replaced holes_pymeshlab
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
@@ -128,6 +128,22 @@ def _manifold_check(mesh: Mesh) -> tuple[str, float, Any]:
     man, status = mesh.to_manifold()
     volume = float(man.volume()) if man is not None else 0.0
     return status, volume, man if volume > 0 else None
+
+
+def scan_check(fidelity: dict[str, Any], mm_per_unit: float = 1.0) -> Check:
+    """The verdict's check that a mesh made from a scan is the scanned part (``MCAResult.stats["fidelity"]``):
+    at most FIDELITY_MAX_SHARE of the points farther than the tolerance from the surface. A solid that
+    bridges the part's concavities (a blob over an open scan) buries its points and fails it."""
+    from printprep.mca.tuning import FIDELITY_MAX_SHARE
+
+    off, n = fidelity["points_off"], max(fidelity["points"], 1)
+    return Check(
+        "scan_fidelity", off <= FIDELITY_MAX_SHARE * n, off,
+        f"{off} of {n} scanned points ({off / n:.1%}) farther than {fidelity['tolerance'] * mm_per_unit:.3g} mm (0.5% of the diagonal) "
+        f"from the surface, the worst {fidelity['worst'] * mm_per_unit:.3g} mm; {fidelity['unscanned_share']:.1%} of the surface "
+        "spans what was not scanned",
+        "the solid is not the scanned part: compare alphas with printprep alphas --preview, or scan the missing sides",
+    )
 
 
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:

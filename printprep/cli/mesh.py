@@ -16,7 +16,7 @@ from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mesh import Mesh
 from printprep.units import to_mm_factor
-from printprep.validate import validate
+from printprep.validate import scan_check, validate
 
 ALPHA_HELP = (
     "auto (default: a closed solid), median (the paper), all-points, one-region, qX (a quantile, e.g. q0.9), "
@@ -67,6 +67,8 @@ def mesh(
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
         status("checking the result")
         val = validate(part)
+        if "fidelity" in res.stats:
+            val.checks.append(scan_check(res.stats["fidelity"], factor))
         write_mesh(part, output, kind)
     spec = res.spectrum
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
@@ -79,7 +81,13 @@ def mesh(
             ("simplices_in_pockets", "carved in pockets"), ("simplices_in_creases", "carved in creases"),
             ("simplices_flipped", "flipped for a 2-manifold"), ("simplices_uncovered", "removed to uncover buried points"),
         ) if key in res.stats]
-        out.print(f"solid     carved from outside at alpha; {kind_of} {', '.join(steps)}")
+        how = "sealed by a minimum cut (unscanned openings)" if res.stats.get("sealed_by_cut") else "carved from outside at alpha"
+        out.print(f"solid     {how}; {kind_of} {', '.join(steps)}")
+        if "fidelity" in res.stats:
+            fid = res.stats["fidelity"]
+            out.print(f"scan      {fid['points'] - fid['points_off']} of {fid['points']} points within {fid['tolerance'] * factor:.3g} mm "
+                      f"of the surface; {fid['unscanned_share']:.1%} of the surface ({fid['unscanned_area'] * factor**2:.4g} mm^2) "
+                      "spans what was not scanned")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
     out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")
     out.print(f"wrote     {output} ({kind})")

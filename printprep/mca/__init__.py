@@ -10,6 +10,7 @@ alpha.py               step 3: the spectrum of radii and the rules that choose a
 facet_graph.py         the facets as a graph, and each simplex's widest passage to the outside
 regions.py             step 4: the kept simplices (the paper's rule, or carved from outside), voids, regions
 tangent_planes.py      the samples' tangent planes, seen from the simplices (for the three below)
+seal.py                clouds with unscanned openings: inside and outside by a minimum cut
 pockets.py             dense clouds: the grooves a smaller alpha opens
 creases.py             dense clouds: what lies outside the samples' tangent planes
 manifold_repair.py     the boundary made a closed 2-manifold, by flipping simplices

@@ -10,7 +10,7 @@ on this core                                           on the other
 =====================================================  ==========================================================
 Qhull's Delaunay (``delaunay.triangulate``)            the point spacing and tangent planes; the report's imports
 the escape radii's spanning tree (``Dual``)            circumradii, spectrum, sample gaps and crease sides
-auto alpha counts the plateau's regions (alpha.py)     the pockets of the alpha it proposes (``_pockets_and_normals``)
+the pockets of the alpha auto's plateau proposes       auto alpha counting the plateau's regions (alpha.py)
 the pockets (``pockets.pockets``)                      the carved solid's boundary normals, then the vertex star
 uncover and the boundary facets                        the solid's regions (uncover never splits one)
 =====================================================  ==========================================================
@@ -38,11 +38,12 @@ from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_n
 from printprep.mca.creases import creases
 from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
 from printprep.mca.facet_graph import Dual, dual_graph
-from printprep.mca.manifold_repair import VertexStar, make_manifold
+from printprep.mca.manifold_repair import VertexStar, join_points, make_manifold
 from printprep.mca.planar import extrude, sheet_faces
 from printprep.mca.pockets import pockets
 from printprep.mca.points import check_cloud
 from printprep.mca.regions import carve, drop_small_regions, fill_voids, paper_solid, solid_components
+from printprep.mca.seal import cut_solid, oriented_normals
 from printprep.mca.tangent_planes import gaps_and_sides, outward_normals
 from printprep.mca.tuning import (
     BRIDGING_MULTIPLE,
@@ -50,6 +51,8 @@ from printprep.mca.tuning import (
     CREASE_REACH,
     CREASE_ROUGHNESS,
     DENSE_MULTIPLE,
+    FIDELITY_MAX_SHARE,
+    FIDELITY_TOLERANCE,
     PLANAR_TOLERANCE,
     POCKET_DEPTH,
     POCKET_MOUTH,
@@ -59,9 +62,10 @@ from printprep.mca.tuning import (
     UNCOVER_DEPTH_SPARSE,
     UNCOVER_HEIGHT,
     UNCOVER_RADIUS,
+    UNSCANNED_RADIUS,
 )
 from printprep.mca.uncover import uncover
-from printprep.mesh import Mesh
+from printprep.mesh import Mesh, face_areas
 
 __all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside"]
 
@@ -128,7 +132,7 @@ class Analysis:
 def _timed(timings: dict[str, float], stage: str) -> Iterator[None]:
     t = time.perf_counter()
     yield
-    timings[stage] = time.perf_counter() - t
+    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t  # (a stage run twice counts twice)
 
 
 def analyse(
@@ -203,6 +207,7 @@ def extract(
     hole_threshold: float = 0.0,
     region_threshold: float | None = None,
     thickness: float | None = None,
+    seal: bool | None = None,
     progress: Progress | None = None,
     name: str = "part",
 ) -> MCAResult:
@@ -220,6 +225,9 @@ def extract(
         (MATLAB's HoleThreshold and RegionThreshold), in cloud units cubed.
     thickness : float, optional
         Planar clouds: extrude the 2D shape into a closed plate this thick.
+    seal : bool, optional
+        The solid by a minimum cut (``seal``) instead of carving: default for the auto rule on a cloud
+        with unscanned openings (it sealed only above DENSE_MULTIPLE spacings) whose tangent planes hold.
     """
     say = progress or (lambda _: None)
     rule = rule_of(alpha)
@@ -228,20 +236,18 @@ def extract(
     with _timed(timings, "alpha"):  # step 3: alpha from the spectrum
         say("choosing alpha")
         value, rule_name, extra, proposed = _choose_alpha(an, rule, solid_rule)
-    with _timed(timings, "manifold"):  # step 4: the kept simplices
-        if solid_rule:
-            say("carving the solid and resolving singular edges and vertices")
-            mask, facets, stats = _solid(an, value, rule_name == "auto" and an.tri.dim == 3 and _dense(an, value), proposed, region_threshold)
-        else:
-            mask, facets, stats = _paper_shape(an, value, hole_threshold, region_threshold)
-    with _timed(timings, "boundary"):  # step 5: the faces no two kept simplices share
-        facets = boundary_facets(an.tri, mask) if facets is None else facets
-        mesh, index, warnings = _surface(an, mask, facets, thickness, name)
-    if len(mesh.faces) == 0:
-        raise InputError(
-            f"alpha {value:g} keeps no {'tetrahedra' if an.tri.dim == 3 else 'triangles'}; choose a larger alpha in {an.spec.describe()}"
-        )
-    stats = {**extra, **stats, **_coverage(an, mask, facets)}
+    sealing = False
+    if solid_rule:
+        sealing = _seals(an, value, rule_name) if seal is None else (seal and an.tri.dim == 3)
+    mask, mesh, index, stats, warnings = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold,
+                                                thickness, name, timings, say)
+    if seal is None and not sealing and "fidelity" in stats and not _faithful(stats["fidelity"]) and _planes_hold(an):
+        # carving sealed within a few spacings but buried or dropped scanned points: an opening it leaked through
+        # into a thin part (a mug's floor with its bottom unscanned); the cut seals it instead
+        mask, mesh, index, stats, warnings = _build(an, value, rule_name, solid_rule, True, None, hole_threshold, region_threshold,
+                                                    thickness, name, timings, say)
+        stats["sealed_after_carving"] = True
+    stats = {**extra, **stats}
     if solid_rule and an.tri.dim == 3:
         _explain_open_scan(stats, warnings, extra, len(an.points))
     return MCAResult(
@@ -253,6 +259,44 @@ def extract(
 
 
 # -- the steps ---------------------------------------------------------------------------------------
+def _build(
+    an: Analysis, value: float, rule_name: str, solid_rule: bool, sealing: bool, proposed: Any, hole_threshold: float,
+    region_threshold: float | None, thickness: float | None, name: str, timings: dict[str, float], say: Progress,
+) -> tuple[np.ndarray, Mesh, np.ndarray, dict[str, Any], list[str]]:
+    """Steps 4 and 5 for one alpha: (mask, mesh, the mesh's vertices' input indices, stats, warnings)."""
+    with _timed(timings, "manifold"):  # step 4: the kept simplices
+        if solid_rule:
+            dense = rule_name == "auto" and an.tri.dim == 3 and _dense(an, value)
+            say("sealing the unscanned openings (minimum cut)" if sealing else "carving the solid and resolving singular edges and vertices")
+            mask, facets, stats = _solid(an, value, dense and not sealing, proposed, region_threshold, sealing)
+        else:
+            mask, facets, stats = _paper_shape(an, value, hole_threshold, region_threshold)
+    with _timed(timings, "boundary"):  # step 5: the faces no two kept simplices share
+        facets = boundary_facets(an.tri, mask) if facets is None else facets
+        mesh, index, warnings = _surface(an, mask, facets, thickness, name)
+    if len(mesh.faces) == 0:
+        raise InputError(
+            f"alpha {value:g} keeps no {'tetrahedra' if an.tri.dim == 3 else 'triangles'}; choose a larger alpha in {an.spec.describe()}"
+        )
+    stats.update(_coverage(an, mask, facets))
+    if solid_rule and an.tri.dim == 3:
+        with _timed(timings, "fidelity"):
+            stats["fidelity"] = _fidelity(an, mesh, index)
+    return mask, mesh, index, stats, warnings
+
+
+def _faithful(fidelity: dict[str, Any]) -> bool:
+    return bool(fidelity["points_off"] <= FIDELITY_MAX_SHARE * fidelity["points"])
+
+
+def _planes_hold(an: Analysis) -> bool:
+    """Whether the cloud's neighbourhoods are mostly flat, so that its tangent planes (and normals) mean something."""
+    tri = an.tri
+    if tri.dim != 3:
+        return False
+    ensure_normals(tri)
+    return tri.roughness is not None and bool(np.median(tri.roughness) < CREASE_ROUGHNESS)
+
 def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[float, str, dict[str, Any], Any]:
     """(alpha, rule name, the rule's figures, (alpha, pockets and normals) proposed early by auto, or None)."""
     if solid_rule and an.tri.dim == 3 and an.gap is None:  # analysed without carving in mind
@@ -264,15 +308,29 @@ def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[fl
     return value, rule_name, extra, proposed
 
 
+def _seals(an: Analysis, alpha: float, rule_name: str) -> bool:
+    """Whether the auto rule seals by a minimum cut: a 3D cloud that carving sealed only above DENSE_MULTIPLE
+    spacings (unscanned openings) and whose neighbourhoods are mostly flat (its tangent planes hold)."""
+    return rule_name == "auto" and an.tri.dim == 3 and not _dense(an, alpha) and _planes_hold(an)
+
+
 def _solid(
-    an: Analysis, alpha: float, dense: bool, proposed: Any, region_threshold: float | None
+    an: Analysis, alpha: float, dense: bool, proposed: Any, region_threshold: float | None, sealing: bool = False
 ) -> tuple[np.ndarray, np.ndarray | None, dict[str, Any]]:
-    """The solid rules: carve from outside; for a dense cloud, pockets and creases; the 2-manifold repair;
-    uncover; small regions dropped. (mask, its boundary facets if no region was dropped, stats)."""
+    """The solid rules: carve from outside (or, ``sealing``, label by a minimum cut); for a dense cloud,
+    pockets and creases; the 2-manifold repair; uncover; small regions dropped. (mask, its boundary facets
+    if no region was dropped, stats)."""
     tri, dual = an.tri, an.dual
     stats: dict[str, Any] = {}
-    mask = carve(dual, alpha)
     normals = None
+    if sealing:
+        an.star = VertexStar(tri) if an.star is None else an.star
+        oriented = oriented_normals(tri)
+        mask = join_points(tri, cut_solid(tri, dual, oriented, an.star), an.star)
+        normals = (oriented, np.ones(len(oriented), bool))  # for uncover's normal test, at the dense depth
+        stats["sealed_by_cut"] = True
+    else:
+        mask = carve(dual, alpha)
     if dense:
         step = proposed[1] if proposed is not None and proposed[0] == alpha else _pockets_and_normals(an, alpha)
         assert step is not None  # (a dense cloud's)
@@ -283,13 +341,13 @@ def _solid(
         mask, creased = creases(tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing,
                                 max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
         stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
-    mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=True, star=an.star)
+    mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=not sealing, star=an.star)
 
     def uncovered() -> tuple[np.ndarray, int, np.ndarray]:
         out, count = mask, 0
         if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
             out, count = uncover(
-                tri, mask, depth=(UNCOVER_DEPTH if dense else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
+                tri, mask, depth=(UNCOVER_DEPTH if dense or sealing else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
                 max_height=UNCOVER_HEIGHT * alpha, normals=normals, max_roughness=CREASE_ROUGHNESS,
             )
         return out, count, boundary_facets(tri, out)  # the surface, for when no region is dropped (the usual case)
@@ -339,6 +397,36 @@ def _coverage(an: Analysis, mask: np.ndarray, facets: np.ndarray) -> dict[str, A
             "points_on_surface": float(on_surface.mean()), "points_missed": int((~touched).sum())}
 
 
+def _fidelity(an: Analysis, mesh: Mesh, index: np.ndarray) -> dict[str, Any]:
+    """How well the surface keeps to the scan: the points farther than FIDELITY_TOLERANCE x the diagonal
+    from it (only points that are not its vertices are measured), and the share of its area in faces
+    wider than the sampling (UNSCANNED_RADIUS), where it spans what was not scanned: a sealed opening,
+    or a concavity bridged."""
+    from printprep.analysis.deviation import point_mesh_distance
+
+    diag = float(np.linalg.norm(np.ptp(an.points, axis=0)))
+    on = np.zeros(len(an.points), bool)
+    on[index] = True
+    off = np.flatnonzero(~on)
+    dist = point_mesh_distance(mesh, an.points[off]) if len(off) else np.zeros(0)
+    tolerance = FIDELITY_TOLERANCE * diag
+    tri = mesh.vertices[mesh.faces]
+    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
+    area = face_areas(mesh.vertices, mesh.faces)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = a * b * c / np.maximum(4.0 * area, 1e-300)
+    wide = radius > UNSCANNED_RADIUS * an.spacing
+    total = float(area.sum())
+    return {
+        "tolerance": tolerance,
+        "points_off": int((dist > tolerance).sum()),
+        "points": len(an.points),
+        "worst": float(dist.max()) if len(dist) else 0.0,
+        "unscanned_area": float(area[wide].sum()),
+        "unscanned_share": float(area[wide].sum() / total) if total > 0 else 0.0,
+    }
+
+
 def _dense(an: Analysis, alpha: float) -> bool:
     return alpha <= DENSE_MULTIPLE * an.spacing
 
@@ -385,6 +473,13 @@ def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[s
         warnings.append(
             "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
             "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
+        )
+    elif stats.get("sealed_by_cut"):
+        fid = stats["fidelity"]
+        warnings.append(
+            f"the cloud has unscanned openings (it sealed only at alpha = {extra.get('multiple_of_spacing', 0):.0f} x the point "
+            f"spacing): they were closed by the surface of least area across them, {fid['unscanned_share']:.0%} of the surface; "
+            "look at the pictures in the report (printprep run) to check the closure"
         )
     elif extra and extra.get("multiple_of_spacing", 0) > BRIDGING_MULTIPLE:
         warnings.append(

@@ -26,7 +26,7 @@ from printprep.mca.facet_graph import Dual
 from printprep.mca.regions import fill_voids
 from printprep.mca.tuning import LARGE_EDGE, LATE_ROUND, SLIVER_SHARE
 
-__all__ = ["VertexStar", "make_manifold"]
+__all__ = ["VertexStar", "make_manifold", "join_points"]
 
 REGULAR = {2: 4 / np.sqrt(3), 3: 6 * np.sqrt(2)}  # edge^dim / size of the regular triangle, tetrahedron
 
@@ -387,3 +387,10 @@ def _cover(tri: Triangulation, solid: np.ndarray, before: np.ndarray, star: Vert
         solid = solid.copy()
         solid[go] = True
     return solid
+
+
+def join_points(tri: Triangulation, solid: np.ndarray, star: VertexStar) -> np.ndarray:
+    """``solid`` with every point outside it (on no solid simplex) joined back by one tent (``_cover``), where
+    a tent can reach it. A minimum cut (``seal.cut_solid``) trims a sliver off a sharp thin edge (a mug's rim:
+    9 of 17,708 points outside, the farthest 0.64 mm at 0.54 mm spacing; 0.04 mm once joined)."""
+    return _cover(tri, solid, np.ones(tri.n_simplices, bool), star, np.inf)

@@ -11,6 +11,8 @@ __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_REACH", "CREASE_ROUGHNESS",
+    "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT",
+    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -44,6 +46,17 @@ AUTO_ESCAPE = (min(AUTO_LADDER[0], POCKET_RUNGS[0]), 8.0)
 CREASE_CLEARANCE = 0.1  # cube 20k, 6 seeds: surface p99 0.53-0.56% without creases -> 0.31-0.36%; 0.25: more points left over
 CREASE_REACH = 3.0  # without a reach, tunnels 12% of the diagonal deep into the cube; 2: p99 up to 0.38%
 CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no creases (a few dozen points)
+
+# -- sealing partial scans (seal.py) ------------------------------------------------------------------
+SEAL_VOTE = 16.0  # each sample's vote for its tetrahedron in front (outside) and behind (inside); under 8, Spot came out hollow
+SEAL_AREA = 1.0  # the cost of cutting a facet, per spacing squared of its area
+SEAL_ACROSS = 1.0  # the cost, in the orienting tree, of a step along the normals (across a thin wall)
+SEAL_SEED_AGREEMENT = 0.7  # |cos| between a normal and the sealed solid's boundary normals round it, to be a seed
+
+# -- fidelity to the scan (algorithm.py; the verdict's scan_fidelity check) ------------------------------
+FIDELITY_TOLERANCE = 0.005  # x the bounding-box diagonal: a scanned point farther than this from the surface is off it
+FIDELITY_MAX_SHARE = 0.01  # more of the points off the surface than this: not the scanned part (a blob), not printable
+UNSCANNED_RADIUS = 5.0  # a face whose circumradius exceeds this (spacings) spans what was not scanned (closed Spot, cube, kitten 20k: 0.03-0.2% of the area; 3: 6-16%)
 
 # -- the 2-manifold repair (manifold_repair.py) --------------------------------------------------------
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only (an end for fixes that undo each other)

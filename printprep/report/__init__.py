@@ -39,6 +39,7 @@ EXPLAIN = {
     "normals_outward": ("A closed shell is inside out: slicers would treat it as a hole.", "printprep repair flips it."),
     "degenerate_faces": ("Faces with no area (collapsed to a line or a point).", "printprep repair removes them."),
     "duplicate_faces": ("The same face is stored more than once.", "printprep repair removes the copies."),
+    "scan_fidelity": ("The solid does not keep to the scan: it buries scanned points (it bridges the part's concavities, as over an open scan).", "Compare alphas with printprep alphas --preview; scan the missing sides."),
     "self_intersections": ("Parts of the surface pass through each other.", "Overlapping closed shells are united by printprep repair; otherwise use printprep repair --wrap."),
 }
 

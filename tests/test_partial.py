@@ -1,0 +1,108 @@
+"""Partial scans: an unscanned base is sealed by a minimum cut (mca/seal.py), and a solid that does not
+keep to the scan fails the verdict's scan_fidelity check. Scored against the true solid cut flat at the
+lowest scanned point (what an ideal flat seal holds)."""
+
+from __future__ import annotations
+
+import manifold3d
+import numpy as np
+import pytest
+import trimesh
+from conftest import CLOUDS, MESHES, invoke
+
+from printprep.analysis.deviation import point_mesh_distance
+from printprep.io import read_cloud, read_mesh
+from printprep.mca import mesh_cloud
+from printprep.validate import scan_check, validate
+
+
+def _base_unscanned(tm: trimesh.Trimesh, up: int, n: int, *, drop: float = 0.08, noise: float = 0.0, seed: int = 1) -> np.ndarray:
+    pts, _ = trimesh.sample.sample_surface(tm, n, seed=seed)
+    if noise:
+        pts = pts + np.random.default_rng(seed + 1).normal(scale=noise * tm.scale, size=pts.shape)
+    return pts[pts[:, up] > np.quantile(pts[:, up], drop)]
+
+
+def _cut_flat(tm: trimesh.Trimesh, up: int, level: float) -> float:
+    truth = manifold3d.Manifold(manifold3d.Mesh(vert_properties=np.asarray(tm.vertices, np.float32), tri_verts=np.asarray(tm.faces, np.uint32)))
+    normal = [0.0, 0.0, 0.0]
+    normal[up] = 1.0
+    return float(truth.trim_by_plane(normal, level).volume())
+
+
+def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> None:
+    res = mesh_cloud(pts)
+    assert res.stats.get("sealed_by_cut"), res.stats
+    val = validate(res.mesh)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert res.mesh.to_manifold()[1] == "NoError"
+    assert scan_check(res.stats["fidelity"]).passed
+    assert res.mesh.volume == pytest.approx(_cut_flat(tm, up, float(pts[:, up].min())), rel=0.03)
+    assert 0.95 * tm.volume <= res.mesh.volume <= 1.02 * tm.volume  # the missing 8% of the samples hold under 5% of the volume
+    diag = tm.scale
+    assert point_mesh_distance(res.mesh, pts).max() < 0.005 * diag
+    sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
+    _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
+    assert np.quantile(to_truth, 0.9) < 0.003 * diag
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.0002])
+def test_spot_with_its_base_unscanned_is_sealed(noise: float) -> None:
+    tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
+    _check_sealed(tm, 1, _base_unscanned(tm, 1, 20_000, noise=noise))
+
+
+def test_a_torus_lying_flat_with_its_base_unscanned_is_sealed() -> None:
+    """A shape the sealing was not tuned on, and of another kind (genus 1)."""
+    tm = trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64)
+    _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, drop=0.06))
+
+
+def test_a_mug_with_its_bottom_unscanned_keeps_its_floor() -> None:
+    """Carving seals this cloud within a few spacings but leaks under the floor (the scanned points of
+    the floor come off the surface): the verdict's fidelity check catches it and the cut seals it."""
+    body = manifold3d.Manifold.cylinder(60.0, 30.0, 30.0, 96)
+    bore = manifold3d.Manifold.cylinder(60.0, 25.0, 25.0, 96).translate([0, 0, 6.0])
+    out = (body - bore).to_mesh()
+    tm = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=False)
+    pts = _base_unscanned(tm, 2, 20_000)
+    carved = mesh_cloud(pts, seal=False)
+    assert not scan_check(carved.stats["fidelity"]).passed  # the carved solid lost the floor
+    res = mesh_cloud(pts)
+    assert res.stats.get("sealed_after_carving")
+    _check_sealed(tm, 2, pts)
+
+
+def test_closed_clouds_are_carved_as_before(spot_20k) -> None:
+    pts, _ = spot_20k
+    res = mesh_cloud(pts)
+    assert "sealed_by_cut" not in res.stats and "sealed_after_carving" not in res.stats
+    fid = res.stats["fidelity"]
+    assert scan_check(fid).passed and fid["unscanned_share"] < 0.01
+
+
+def test_a_blob_over_a_partial_scan_is_not_printable() -> None:
+    """The solid carving gives an unsealed-base Spot (a hull over the legs) buries its points."""
+    tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
+    blob = mesh_cloud(_base_unscanned(tm, 1, 20_000), seal=False)
+    check = scan_check(blob.stats["fidelity"])
+    assert not check.passed and check.count > 0.05 * blob.stats["fidelity"]["points"]
+
+
+@pytest.mark.slow
+def test_the_open3d_bunny_gets_a_closed_base(runner, tmp_path) -> None:
+    """A real scan (Open3D's bunnyData.pts, 30k points) whose base was never scanned: it sealed only at
+    72 spacings, and carving made a blob over the ears and belly (every point within 16% of the diagonal)."""
+    path = CLOUDS / "open3d_bunnyData.pts"
+    pts = read_cloud(path).points
+    res = mesh_cloud(pts)
+    assert res.stats.get("sealed_by_cut")
+    val = validate(res.mesh)
+    assert val.printable and val.metrics["shells"] == 1
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    assert point_mesh_distance(res.mesh, pts).max() < 0.005 * diag
+    assert 0.02 < res.stats["fidelity"]["unscanned_share"] < 0.3  # the base cap, and nothing like a hull
+    out = tmp_path / "bunny.stl"
+    result = invoke(runner, "mesh", path, "--units", "m", "-o", out)
+    assert result.exit_code == 0, result.output
+    assert "sealed by a minimum cut" in result.output and "printable yes" in result.output
