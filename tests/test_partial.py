@@ -8,12 +8,13 @@ import manifold3d
 import numpy as np
 import pytest
 import trimesh
-from conftest import CLOUDS, MESHES, invoke
 
 from printprep.analysis.deviation import point_mesh_distance
 from printprep.io import read_cloud, read_mesh
 from printprep.mca import mesh_cloud
 from printprep.validate import scan_check, validate
+
+from conftest import CLOUDS, MESHES, invoke
 
 
 def _base_unscanned(tm: trimesh.Trimesh, up: int, n: int, *, drop: float = 0.08, noise: float = 0.0, seed: int = 1) -> np.ndarray:
