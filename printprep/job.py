@@ -42,6 +42,7 @@ class Job:
     command: str = ""
     formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
     accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
+    base: bool = False  # a cloud scanned from one side is closed across its opening (else not printable)
 
 
 @dataclass

@@ -21,7 +21,7 @@ from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mesh import Mesh
 from printprep.repair import repair
 from printprep.units import to_mm_factor
-from printprep.validate import Validation, scan_check, start_validation
+from printprep.validate import Validation, open_scan_check, scan_check, start_validation
 
 __all__ = ["Job", "JobResult", "load_part", "run_job"]
 
@@ -105,6 +105,8 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         timings["repair"] = time.perf_counter() - t
     if mca is not None and "fidelity" in mca.stats:  # a part made from a scan must be the scanned part
         val.checks.append(scan_check(mca.stats["fidelity"], to_mm_factor(job.units) * job.scale))
+        if (one_view := open_scan_check(mca.stats, job.base)) is not None:
+            val.checks.append(one_view)
     t = time.perf_counter()
     if early is not None:
         placed, placement, analyses = early

@@ -21,7 +21,7 @@ from printprep import backend
 from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas, face_tetrahedra
 
-__all__ = ["scan_check", "Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+__all__ = ["scan_check", "open_scan_check", "Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
 SCHEMA_VERSION = "printprep.validation/2"  # 2: metrics.holes (boundary loops, counted in-process) replaced holes_pymeshlab
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
@@ -143,6 +143,20 @@ def scan_check(fidelity: dict[str, Any], mm_per_unit: float = 1.0) -> Check:
         f"from the surface, the worst {fidelity['worst'] * mm_per_unit:.3g} mm; {fidelity['unscanned_share']:.1%} of the surface "
         "spans what was not scanned",
         "the solid is not the scanned part: compare alphas with printprep alphas --preview, or scan the missing sides",
+    )
+
+
+def open_scan_check(stats: dict[str, Any], base: bool) -> Check | None:
+    """A failed check for a cloud scanned from one side (``MCAResult.stats["one_view"]``) unless the user asked
+    for its closure with ``--base``; None for any other cloud."""
+    if not stats.get("one_view"):
+        return None
+    share = stats["fidelity"]["unscanned_share"]
+    return Check(
+        "one_view", base, 0 if base else 1,
+        f"scanned from one side: {share:.0%} of the closed surface spans what was not scanned"
+        + (" (closed across the opening, as asked with --base)" if base else ""),
+        "give --base to close it with a back across the opening (a relief, a bust), or scan the other sides",
     )
 
 

@@ -107,3 +107,34 @@ def test_the_open3d_bunny_gets_a_closed_base(runner, tmp_path) -> None:
     result = invoke(runner, "mesh", path, "--units", "m", "-o", out)
     assert result.exit_code == 0, result.output
     assert "sealed by a minimum cut" in result.output and "printable yes" in result.output
+
+
+def _one_view(tm: trimesh.Trimesh, n: int, direction: np.ndarray, seed: int = 1) -> np.ndarray:
+    """The samples a camera far along ``direction`` sees: facing it, and the first hit of its ray."""
+    pts, face = trimesh.sample.sample_surface(tm, n, seed=seed)
+    facing = tm.face_normals[face] @ direction > 0.05
+    pts, face = pts[facing], face[facing]
+    origins = pts + direction * 10 * tm.scale
+    first = tm.ray.intersects_first(origins, np.tile(-direction, (len(pts), 1)))
+    return pts[first == face]
+
+
+@pytest.mark.parametrize("shape", ["spot from the side", "torus from 45 degrees"])
+def test_a_one_view_scan_is_refused_without_base_and_closed_with_it(runner, tmp_path, shape: str) -> None:
+    if shape.startswith("spot"):
+        tm, direction = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh(), np.array([1.0, 0.0, 0.0])
+    else:
+        tm, direction = trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64), np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    pts = _one_view(tm, 30_000, direction)
+    cloud = tmp_path / "view.xyz"
+    np.savetxt(cloud, pts)
+    out = tmp_path / "view.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out)
+    assert result.exit_code == 3 and "one side" in result.output and "--base" in result.output
+    assert not out.exists()
+    result = invoke(runner, "mesh", cloud, "-o", out, "--base")
+    assert result.exit_code == 0, result.output
+    part = read_mesh(out)[0]
+    val = validate(part)
+    assert val.printable and val.metrics["shells"] == 1
+    assert point_mesh_distance(part, pts).max() < 0.005 * tm.scale

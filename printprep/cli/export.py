@@ -11,6 +11,7 @@ import typer
 
 from printprep.cli import app
 from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli.mesh import BASE_HELP
 from printprep.errors import NotPrintable
 from printprep.export import ORIENTATIONS, not_fitting_message
 from printprep.pipeline import Job, run_job
@@ -90,10 +91,11 @@ def export(
     thickness: Annotated[float | None, typer.Option(help="Planar clouds: plate thickness (mm).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
-               accept_truncated=accept_truncated)
+               accept_truncated=accept_truncated, base=base)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)
@@ -117,10 +119,11 @@ def run(
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures", help="Render pictures in the report.")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
-               accept_truncated=accept_truncated)
+               accept_truncated=accept_truncated, base=base)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)

@@ -16,12 +16,15 @@ from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mesh import Mesh
 from printprep.units import to_mm_factor
-from printprep.validate import scan_check, validate
+from printprep.validate import open_scan_check, scan_check, validate
 
 ALPHA_HELP = (
     "auto (default: a closed solid), median (the paper), all-points, one-region, qX (a quantile, e.g. q0.9), "
     "or a radius in the cloud's units between the spectrum's minimum and maximum."
 )
+
+
+BASE_HELP = "A cloud scanned from one side: close it with a back across the opening (a relief, a bust) instead of exit 3."
 
 
 def _format_for(path: Path, fmt: str | None) -> str:
@@ -53,6 +56,7 @@ def mesh(
     fmt: Annotated[str | None, typer.Option("--format", help=f"Output format: {', '.join(WRITE_FORMATS)}.")] = None,
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
 ) -> None:
     """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
@@ -69,6 +73,12 @@ def mesh(
         val = validate(part)
         if "fidelity" in res.stats:
             val.checks.append(scan_check(res.stats["fidelity"], factor))
+        one_view = open_scan_check(res.stats, base)
+        if one_view is not None and not one_view.passed:  # no lump is written for a one-sided scan
+            warn(res.warnings)
+            raise NotPrintable(f"{cloud}: {one_view.detail}; nothing was written ({one_view.advice})")
+        if one_view is not None:
+            val.checks.append(one_view)
         write_mesh(part, output, kind)
     spec = res.spectrum
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "

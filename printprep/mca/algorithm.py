@@ -53,6 +53,7 @@ from printprep.mca.tuning import (
     DENSE_MULTIPLE,
     FIDELITY_MAX_SHARE,
     FIDELITY_TOLERANCE,
+    ONE_VIEW_SHARE,
     PLANAR_TOLERANCE,
     POCKET_DEPTH,
     POCKET_MOUTH,
@@ -248,6 +249,8 @@ def extract(
                                                     thickness, name, timings, say)
         stats["sealed_after_carving"] = True
     stats = {**extra, **stats}
+    if "fidelity" in stats and (stats.get("sealed_by_cut") or stats.get("sealed_after_carving")):
+        stats["one_view"] = stats["fidelity"]["unscanned_share"] > ONE_VIEW_SHARE
     if solid_rule and an.tri.dim == 3:
         _explain_open_scan(stats, warnings, extra, len(an.points))
     return MCAResult(
@@ -469,10 +472,10 @@ def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
 
 def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
     missed = stats["points_missed"]
-    if extra and not extra.get("plateau", True):
+    if stats.get("one_view"):
         warnings.append(
-            "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
-            "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
+            f"the cloud looks like a scan from one side: {stats['fidelity']['unscanned_share']:.0%} of the closed surface spans "
+            "what was not scanned. Give --base to close it with a back across the opening (a relief, a bust)"
         )
     elif stats.get("sealed_by_cut"):
         fid = stats["fidelity"]
@@ -480,6 +483,11 @@ def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[s
             f"the cloud has unscanned openings (it sealed only at alpha = {extra.get('multiple_of_spacing', 0):.0f} x the point "
             f"spacing): they were closed by the surface of least area across them, {fid['unscanned_share']:.0%} of the surface; "
             "look at the pictures in the report (printprep run) to check the closure"
+        )
+    elif extra and not extra.get("plateau", True):
+        warnings.append(
+            "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
+            "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
         )
     elif extra and extra.get("multiple_of_spacing", 0) > BRIDGING_MULTIPLE:
         warnings.append(

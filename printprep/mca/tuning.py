@@ -12,7 +12,7 @@ __all__ = [
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT",
-    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS",
+    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -56,6 +56,9 @@ SEAL_SEED_AGREEMENT = 0.7  # |cos| between a normal and the sealed solid's bound
 # -- fidelity to the scan (algorithm.py; the verdict's scan_fidelity check) ------------------------------
 FIDELITY_TOLERANCE = 0.005  # x the bounding-box diagonal: a scanned point farther than this from the surface is off it
 FIDELITY_MAX_SHARE = 0.01  # more of the points off the surface than this: not the scanned part (a blob), not printable
+# a sealed cloud whose closure is more than this share of the surface was scanned from one side: base
+# unscanned, 4.6-16% (Spot, the 20 mm cube, the Open3D bunny); one view, 47-56% (Stanford range scans, b9)
+ONE_VIEW_SHARE = 0.35
 UNSCANNED_RADIUS = 5.0  # a face whose circumradius exceeds this (spacings) spans what was not scanned (closed Spot, cube, kitten 20k: 0.03-0.2% of the area; 3: 6-16%)
 
 # -- the 2-manifold repair (manifold_repair.py) --------------------------------------------------------

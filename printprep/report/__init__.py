@@ -40,6 +40,7 @@ EXPLAIN = {
     "degenerate_faces": ("Faces with no area (collapsed to a line or a point).", "printprep repair removes them."),
     "duplicate_faces": ("The same face is stored more than once.", "printprep repair removes the copies."),
     "scan_fidelity": ("The solid does not keep to the scan: it buries scanned points (it bridges the part's concavities, as over an open scan).", "Compare alphas with printprep alphas --preview; scan the missing sides."),
+    "one_view": ("The scan covers one side of the part: the solid closes the rest with a back across the opening.", "Give --base to accept that closure (a relief, a bust), or scan the other sides."),
     "self_intersections": ("Parts of the surface pass through each other.", "Overlapping closed shells are united by printprep repair; otherwise use printprep repair --wrap."),
 }
 
