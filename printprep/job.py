@@ -12,6 +12,7 @@ from printprep.export import not_fitting_message
 from printprep.io import Cloud
 from printprep.mca import MCAResult
 from printprep.mesh import Mesh
+from printprep.printer import PrinterCheck
 from printprep.profiles import PrinterProfile
 from printprep.repair import RepairReport
 from printprep.validate import Validation
@@ -43,6 +44,7 @@ class Job:
     formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
     accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
     base: bool = False  # a cloud scanned from one side is closed across its opening (else not printable)
+    accept_small: bool = False  # a part too small for the nozzle is a warning, not a fail
 
 
 @dataclass
@@ -58,15 +60,17 @@ class JobResult:
     timings: dict[str, float] = field(default_factory=dict)
     input_info: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    printer: list[PrinterCheck] = field(default_factory=list)  # what the printer can print (printer.py)
 
     @property
     def printable(self) -> bool:
-        return self.validation.printable and self.placement.fits
+        return self.validation.printable and self.placement.fits and all(c.passed for c in self.printer)
 
     @property
     def verdict(self) -> str:
-        if not self.validation.printable:
-            return "not printable: " + ", ".join(c.name for c in self.validation.failed)
+        failed = [c.name for c in self.validation.failed] + [c.name for c in self.printer if not c.passed]
+        if failed:
+            return "not printable: " + ", ".join(failed)
         if not self.placement.fits:
             return "does not fit: " + not_fitting_message(self.placement, self.job.profile)
         return "printable"

@@ -19,6 +19,7 @@ from printprep.io import Cloud, check_complete, check_output_path, output_folder
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mesh import Mesh
+from printprep.printer import measure_walls, printer_checks
 from printprep.repair import repair
 from printprep.units import to_mm_factor
 from printprep.validate import Validation, open_scan_check, scan_check, start_validation
@@ -114,7 +115,12 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
         analyses = None
     _move_metrics(val, placed, np.asarray(placement.transform))
-    result = JobResult(job, placed, cloud, mca, rep, val, placement, timings=timings, input_info=info, warnings=warnings)
+    say("checking what the printer can print")
+    walls = analyses.thick if analyses is not None else (measure_walls(placed, job.profile) if val.printable else None)
+    printer = printer_checks(placed, job.profile, thickness=walls, units_given=job.units != "mm" or job.scale != 1.0 or job.scale_to_fit,
+                             accept_small=job.accept_small, orientation=job.orientation)
+    warnings += [f"{c.name}: {c.detail}" + (f" ({c.advice})" if c.advice else "") for c in printer if c.status == "warn"]
+    result = JobResult(job, placed, cloud, mca, rep, val, placement, timings=timings, input_info=info, warnings=warnings, printer=printer)
     written: list[Path] = []
     if result.printable and job.export:
         say("writing print files")
@@ -193,4 +199,5 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "printable": result.printable,
         "alpha": None if result.mca is None else {"rule": result.mca.rule, "value": result.mca.alpha, "units": result.job.units},
         "truncated_input": result.input_info.get("truncated"),
+        "printer_checks": [c.to_dict() for c in result.printer],
     }

@@ -18,7 +18,7 @@ import numpy as np
 
 from printprep.errors import InputError
 
-__all__ = ["PrinterProfile", "load_profile", "list_profiles", "user_profile_dir", "SCHEMA_VERSION"]
+__all__ = ["PrinterProfile", "load_profile", "list_profiles", "user_profile_dir", "SCHEMA_VERSION", "CHECK_DEFAULTS"]
 
 SCHEMA_VERSION = 1
 FORMATS = ("3mf", "stl-binary", "stl-ascii")
@@ -44,6 +44,20 @@ _KEYS: dict[str, tuple[Any, bool]] = {
     "overhang_angle_deg": (_NUMBER, True),
     "source": (str, True),
     "material": ("table", True),
+    "checks": ("table", False),
+}
+# [checks]: the printer checks' thresholds (printprep/printer.py), each with its default
+_CHECK_KEYS: dict[str, tuple[Any, bool]] = {
+    "thin_wall_warn_share": (_NUMBER, False),
+    "thin_wall_fail_share": (_NUMBER, False),
+    "undrawable_fail_share": (_NUMBER, False),
+    "min_contact_ratio": (_NUMBER, False),
+}
+CHECK_DEFAULTS = {
+    "thin_wall_warn_share": 0.01,  # more of the surface thinner than the minimum wall: a warning
+    "thin_wall_fail_share": 0.25,  # more than this: the part is mostly too thin for the printer, a fail
+    "undrawable_fail_share": 0.02,  # more of the surface thinner than the nozzle: walls a slicer drops, a fail
+    "min_contact_ratio": 0.1,  # sqrt(bed contact area) / height under this: it may tip over, a warning
 }
 _MATERIAL_KEYS: dict[str, tuple[Any, bool]] = {
     "name": (str, True),
@@ -73,6 +87,10 @@ class PrinterProfile:
     filament_diameter_mm: float
     source: str
     path: str
+    thin_wall_warn_share: float = CHECK_DEFAULTS["thin_wall_warn_share"]
+    thin_wall_fail_share: float = CHECK_DEFAULTS["thin_wall_fail_share"]
+    undrawable_fail_share: float = CHECK_DEFAULTS["undrawable_fail_share"]
+    min_contact_ratio: float = CHECK_DEFAULTS["min_contact_ratio"]
 
     @property
     def nozzle_mm(self) -> float:
@@ -182,9 +200,13 @@ def load_profile(name_or_path: str | Path) -> PrinterProfile:
         base = dict(data)
         base_mat = dict(base.get("material", {}))
         base_mat.update(merged.get("material", {}))
+        base_checks = dict(base.get("checks", {}))
+        base_checks.update(merged.get("checks", {}))
         base.update(merged)
         if base_mat:
             base["material"] = base_mat
+        if base_checks:
+            base["checks"] = base_checks
         merged = base
     merged.pop("inherits", None)
     merged.pop("abstract", None)
@@ -241,6 +263,11 @@ def _check_keys(data: dict[str, Any], label: str, *, complete: bool) -> None:
             raise InputError(f"profile {label}: unknown key 'material.{key}'; expected one of {', '.join(_MATERIAL_KEYS)}")
         if not _type_ok(value, _MATERIAL_KEYS[key][0]):
             raise InputError(f"profile {label}: key 'material.{key}' must be {_expected(_MATERIAL_KEYS[key][0])}, got {value!r}")
+    for key, value in data.get("checks", {}).items():
+        if key not in _CHECK_KEYS:
+            raise InputError(f"profile {label}: unknown key 'checks.{key}'; expected one of {', '.join(_CHECK_KEYS)}")
+        if not _type_ok(value, _CHECK_KEYS[key][0]) or value < 0:
+            raise InputError(f"profile {label}: key 'checks.{key}' must be a number >= 0, got {value!r}")
     if complete:
         for key, (_, required) in _KEYS.items():
             if required and key not in data:
@@ -282,4 +309,5 @@ def _build(d: dict[str, Any], pid: str, label: str) -> PrinterProfile:
         filament_diameter_mm=float(d["material"]["filament_diameter_mm"]),
         source=d["source"],
         path=label,
+        **{key: float(d.get("checks", {}).get(key, default)) for key, default in CHECK_DEFAULTS.items()},
     )

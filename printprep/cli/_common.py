@@ -78,5 +78,8 @@ class Status:
 ACCEPT_TRUNCATED_HELP = "Go on with what a truncated file holds (recorded in the report and sidecar) instead of exit 4."
 
 
+ACCEPT_SMALL_HELP = "A part too small for the nozzle is a warning instead of exit 3 (set --units or --scale if the file is in other units)."
+
+
 def profile_option_help() -> str:
     return "Printer profile: a bundled or user profile name (printprep profiles list) or a .toml path."

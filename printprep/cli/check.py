@@ -8,12 +8,22 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import (
+    ACCEPT_SMALL_HELP,
+    ACCEPT_TRUNCATED_HELP,
+    Status,
+    Units,
+    handle_errors,
+    out,
+    profile_option_help,
+    warn,
+)
 from printprep.errors import NotPrintable
 from printprep.export import prepare
 from printprep.io import check_complete, check_output_path, read_mesh, write_mesh
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
+from printprep.printer import PrinterCheck, measure_walls, printer_checks
 from printprep.profiles import load_profile
 from printprep.repair import MAX_HOLE_EDGES, MERGE_TOLERANCE, MIN_SHELL_SHARE, repair
 from printprep.units import to_mm_factor
@@ -46,17 +56,21 @@ def validate_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON (schema printprep.validation/2).")] = False,
     units: Annotated[Units, typer.Option(help="Units of the file.")] = Units.mm,
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
 ) -> None:
-    """Is the mesh printable? Every check with its count; exit 0 printable, 3 not."""
+    """Is the mesh printable? Every check with its count; with --profile, what that printer can print too. Exit 0 printable, 3 not."""
     part, kind = _load_mm(mesh, units, accept_truncated)
     val = validate(part)
     doc = {"file": str(mesh), "format": kind, "truncated": part.truncated, **val.to_dict()}
     fits = True
+    printer: list[PrinterCheck] = []
     if profile:
         prof = load_profile(profile)
-        _, pl = prepare(part, prof)
+        placed, pl = prepare(part, prof)
         fits = pl.fits
-        doc["profile"] = {"name": prof.id, "fits": pl.fits, "placement": pl.to_dict()}
+        printer = printer_checks(placed, prof, thickness=measure_walls(placed, prof) if val.printable else None,
+                                 units_given=units != Units.mm, accept_small=accept_small)
+        doc["profile"] = {"name": prof.id, "fits": pl.fits, "placement": pl.to_dict(), "checks": [c.to_dict() for c in printer]}
     if as_json:
         typer.echo(dumps(doc))
     else:
@@ -66,9 +80,12 @@ def validate_cmd(
             from printprep.export import not_fitting_message
 
             out.print(f"printer   {prof.name}: {'fits' if fits else not_fitting_message(pl, prof)}")
+            for c in printer:
+                out.print(f"{c.name:<24} {'':>8}  {c.status.upper() if c.status != 'pass' else 'pass'}  {c.detail}"
+                          + (f" ({c.advice})" if c.advice and c.status != "pass" else ""))
         warn(part.warnings)
-    if not val.printable or not fits:
-        reasons = [c.name for c in val.failed] + ([] if fits else [f"does not fit {profile}"])
+    if not val.printable or not fits or not all(c.passed for c in printer):
+        reasons = [c.name for c in val.failed] + ([] if fits else [f"does not fit {profile}"]) + [c.name for c in printer if not c.passed]
         raise NotPrintable(f"{mesh} is not printable: {', '.join(reasons)}")
     if not as_json:
         out.print("verdict   printable")

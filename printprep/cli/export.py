@@ -10,7 +10,16 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import (
+    ACCEPT_SMALL_HELP,
+    ACCEPT_TRUNCATED_HELP,
+    Status,
+    Units,
+    handle_errors,
+    out,
+    profile_option_help,
+    warn,
+)
 from printprep.cli.mesh import BASE_HELP
 from printprep.errors import NotPrintable
 from printprep.export import ORIENTATIONS, not_fitting_message
@@ -58,6 +67,9 @@ def _summary(result: object) -> None:
         out.print(f"meshed    alpha {r.mca.alpha:.4g} ({r.mca.rule}) from {r.mca.n_points} points")  # type: ignore[attr-defined]
     if r.repair is not None and r.repair.steps:  # type: ignore[attr-defined]
         out.print(f"repaired  {', '.join(s.name for s in r.repair.steps)}")  # type: ignore[attr-defined]
+    for c in r.printer:  # type: ignore[attr-defined]
+        if not c.passed:
+            out.print(f"printer   {c.name} FAIL: {c.detail}" + (f" ({c.advice})" if c.advice else ""))
     out.print(f"verdict   {r.verdict}")  # type: ignore[attr-defined]
     for p in r.written:  # type: ignore[attr-defined]
         out.print(f"wrote     {p}")
@@ -67,8 +79,8 @@ def _summary(result: object) -> None:
 def _finish(result: object) -> None:
     if not result.printable:  # type: ignore[attr-defined]
         pl = result.placement  # type: ignore[attr-defined]
-        if not result.validation.printable:  # type: ignore[attr-defined]
-            raise NotPrintable(f"not printable: {', '.join(c.name for c in result.validation.failed)}")  # type: ignore[attr-defined]
+        if not result.validation.printable or not all(c.passed for c in result.printer):  # type: ignore[attr-defined]
+            raise NotPrintable(result.verdict)  # type: ignore[attr-defined]
         raise NotPrintable(not_fitting_message(pl, result.job.profile))  # type: ignore[attr-defined]
 
 
@@ -92,10 +104,11 @@ def export(
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
     base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
+    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
-               accept_truncated=accept_truncated, base=base)
+               accept_truncated=accept_truncated, base=base, accept_small=accept_small)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)
@@ -120,10 +133,11 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
     base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
+    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
-               accept_truncated=accept_truncated, base=base)
+               accept_truncated=accept_truncated, base=base, accept_small=accept_small)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)

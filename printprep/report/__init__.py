@@ -7,7 +7,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -16,18 +16,17 @@ from printprep import backend, library_versions
 from printprep.analysis import deviation, overhang, thickness
 from printprep.errors import BackendError
 from printprep.io.atomic import atomic_output
+from printprep.job import JobResult
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
+from printprep.printer import THICKNESS_FACES
 from printprep.report.html import render_html
 from printprep.report.pictures import picture_mesh, render_views
-
-if TYPE_CHECKING:  # pragma: no cover
-    from printprep.job import JobResult
 
 __all__ = ["Analyses", "analyse_part", "build_report", "write_report", "reference_points", "REPORT_SCHEMA", "EXPLAIN"]
 
 REPORT_SCHEMA = "printprep.report/1"
-THICKNESS_FACES = 50_000
+
 FORK_DEVIATION_FACES = 100_000  # above this, the deviation runs in a child beside the other analyses
 
 EXPLAIN = {
@@ -41,6 +40,9 @@ EXPLAIN = {
     "duplicate_faces": ("The same face is stored more than once.", "printprep repair removes the copies."),
     "scan_fidelity": ("The solid does not keep to the scan: it buries scanned points (it bridges the part's concavities, as over an open scan).", "Compare alphas with printprep alphas --preview; scan the missing sides."),
     "one_view": ("The scan covers one side of the part: the solid closes the rest with a back across the opening.", "Give --base to accept that closure (a relief, a bust), or scan the other sides."),
+    "size": ("The part is too small for the nozzle to draw (or its file is in other units).", "Give the file's units (--units) or a scale (--scale)."),
+    "thin_walls": ("Much of the part is thinner than the printer can draw: a slicer drops such walls.", "Thicken it, scale it up, or use a finer nozzle."),
+    "bed_contact": ("The part stands on very little: it may tip over.", "Orient it differently (--orient) or add a brim."),
     "self_intersections": ("Parts of the surface pass through each other.", "Overlapping closed shells are united by printprep repair; otherwise use printprep repair --wrap."),
 }
 
@@ -124,6 +126,9 @@ def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses
             "problems": [
                 {"check": c.name, "count": c.count, "detail": c.detail, "meaning": EXPLAIN[c.name][0], "what_to_do": EXPLAIN[c.name][1]}
                 for c in val.failed
+            ] + [
+                {"check": c.name, "count": 1, "detail": c.detail, "meaning": EXPLAIN[c.name][0], "what_to_do": c.advice}
+                for c in result.printer if not c.passed
             ],
             "warnings": result.warnings,
         },
@@ -150,6 +155,7 @@ def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses
             "fits": result.placement.fits,
             "placement": result.placement.to_dict(),
             "min_wall_mm": prof.min_wall_mm,
+            "checks": [c.to_dict() for c in result.printer],
             "thin_walls": None if thick is None else {k: v for k, v in thick.items() if k not in ("points", "thickness_mm")},
             "overhang": {k: v for k, v in over.items() if k != "per_face"},
             "material": prof.material_name,

@@ -17,7 +17,7 @@ h1{font-size:22px;margin:0 0 4px} h2{font-size:17px;margin:28px 0 8px;border-bot
 table{border-collapse:collapse;font-size:13px;background:#fff;margin:6px 0}
 td,th{border:1px solid #dde1e7;padding:4px 10px;text-align:left;vertical-align:top} th{background:#eef1f5}
 td.num{text-align:right;font-variant-numeric:tabular-nums}
-.pass{color:#166534;font-weight:600} .fail{color:#b91c1c;font-weight:600}
+.pass{color:#166534;font-weight:600} .fail{color:#b91c1c;font-weight:600} .okc{color:#166534} .warnc{color:#a16207;font-weight:600}
 .grid{display:flex;flex-wrap:wrap;gap:24px} img{max-width:100%;background:#fff;border:1px solid #dde1e7;border-radius:6px}
 .warn{background:#fff7e0;border:1px solid #f0d58c;padding:8px 12px;border-radius:6px;margin:6px 0;font-size:13px}
 code{font-size:12px;background:#eef1f5;padding:1px 4px;border-radius:3px}
@@ -76,6 +76,14 @@ def render_html(r: dict[str, Any], embedded: dict[str, str]) -> str:
     fit_rows = [("fits", p["fits"]), ("part size (mm)", pl["size_mm"]), ("available (mm)", pl["available_mm"]),
                 ("overshoot (mm)", pl["overshoot_mm"])] + [(f"margin {k} (mm)", val) for k, val in pl["margins_mm"].items()]
     parts.append(_table(fit_rows, ("fit", "")))
+    if p.get("checks"):
+        rows = "".join(
+            f"<tr><td>{escape(c['name'])}</td><td class='{'fail' if c['status'] == 'fail' else 'warnc' if c['status'] == 'warn' else 'okc'}'>{escape(c['status'])}</td>"
+            f"<td class='num'>{_num(c['figure'])}</td><td class='num'>{_num(c['threshold'])}</td><td>{escape(c['unit'])}</td>"
+            f"<td>{escape(c['detail'])}</td><td>{escape(c['advice'])}</td></tr>" for c in p["checks"]
+        )
+        parts.append("</div><h3>What the printer can print</h3><table><tr><th>check</th><th>result</th><th>figure</th><th>threshold</th>"
+                     f"<th>unit</th><th>detail</th><th>what to do</th></tr>{rows}</table><div class='grid'>")
     tw = p["thin_walls"]
     wall_rows = [("minimum wall (mm)", p["min_wall_mm"])]
     if tw:
