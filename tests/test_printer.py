@@ -8,12 +8,13 @@ import json
 import manifold3d
 import numpy as np
 import pytest
-from conftest import MESHES, invoke
 
 from printprep.io import write_mesh
 from printprep.mesh import Mesh
 from printprep.printer import contact_check, printer_checks, size_checks
 from printprep.profiles import load_profile
+
+from conftest import MESHES, invoke
 
 
 def _mesh(solid: manifold3d.Manifold) -> Mesh:
