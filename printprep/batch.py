@@ -18,11 +18,32 @@ from printprep.errors import PrintprepError
 from printprep.io import INPUT_EXTENSIONS
 from printprep.io.atomic import atomic_output
 
-__all__ = ["run_batch", "batch_inputs"]
+__all__ = ["run_batch", "batch_inputs", "worker_memory"]
+
+WORKER_SHARE = 0.8  # of the available memory, shared out among the workers
+WORKER_BASE = 2 << 30  # address space the interpreter and its libraries reserve (thread stacks, BLAS arenas)
 
 
 def batch_inputs(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in INPUT_EXTENSIONS)
+
+
+def _limit_memory(limit: int | None) -> None:
+    """In each worker: an address-space limit, so that one file cannot take the machine (and the other
+    workers) down; past it an allocation fails with MemoryError, which becomes that file's row."""
+    if limit:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def worker_memory(jobs: int) -> int | None:
+    """The address space each of ``jobs`` workers may take: WORKER_SHARE of the available memory, shared out,
+    plus WORKER_BASE for the interpreter's and the libraries' reservations (virtual, mostly unused)."""
+    from printprep.io.claims import available_memory
+
+    avail = available_memory()
+    return None if avail is None else int(WORKER_SHARE * avail / max(jobs, 1)) + WORKER_BASE
 
 
 def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool, accept_truncated: bool = False) -> dict[str, Any]:
@@ -50,6 +71,8 @@ def _one(path: str, profile: str, out_dir: str, units: str, pictures: bool, acce
             row["thumbnail"] = base64.b64encode(png).decode("ascii")
     except PrintprepError as exc:
         row.update(verdict=f"error: {exc}")
+    except MemoryError:
+        row.update(status="refused", verdict="refused: it needs more memory than a worker may take (thin it with --voxel or --max-points)")
     except Exception as exc:  # noqa: BLE001 - one file must not stop the batch
         row.update(verdict=f"error: {type(exc).__name__}: {exc}")
     return row
@@ -71,10 +94,14 @@ def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units
         progress.start()
         task = progress.add_task("batch", total=len(files))
     try:
-        with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        with ProcessPoolExecutor(max_workers=max(1, jobs), initializer=_limit_memory, initargs=(worker_memory(jobs),)) as pool:
             futures = {pool.submit(_one, str(f), profile, str(out_dir), units, pictures, accept_truncated): f for f in files}
             for fut in as_completed(futures):
-                rows.append(fut.result())
+                try:
+                    rows.append(fut.result())
+                except Exception as exc:  # noqa: BLE001 - a worker that died (killed, crashed) is that file's row
+                    rows.append({"file": futures[fut].name, "status": "failed", "verdict": f"error: the worker stopped ({type(exc).__name__})",
+                                 "volume_cm3": None, "fits": None, "outputs": "", "thumbnail": ""})
                 if progress is not None:
                     progress.advance(task)
     finally:
@@ -85,12 +112,20 @@ def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=["file", "status", "verdict", "volume_cm3", "fits", "outputs"], extrasaction="ignore")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows([{k: _cell(v) for k, v in r.items()} for r in rows])
     with atomic_output(csv_path) as tmp:
         tmp.write_text(buf.getvalue())
     with atomic_output(html_path) as tmp:
         tmp.write_text(_summary_html(rows, profile, folder), encoding="utf-8")
     return {"rows": rows, "html": html_path, "csv": csv_path}
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell that a spreadsheet will not run: text starting with = + - @ (or a tab or CR) gets a leading
+    quote, as OWASP advises against CSV injection (a file name from a stranger is not a formula)."""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
 
 
 def _summary_html(rows: list[dict[str, Any]], profile: str, folder: Path) -> str:

@@ -17,6 +17,7 @@ import numpy as np
 
 from printprep.errors import InputError, first_line
 from printprep.io.atomic import check_readable
+from printprep.io.claims import check_claims, check_reading_memory
 
 __all__ = ["Cloud", "read_cloud", "CLOUD_EXTENSIONS", "merge_duplicates"]
 
@@ -58,7 +59,9 @@ class Cloud:
 def read_cloud(path: Path | str) -> Cloud:
     """Read a point cloud; raises InputError with the file and the reason."""
     path = check_readable(Path(path))
+    check_claims(path)
     ext = path.suffix.lower()
+    check_reading_memory(path, text=ext in TEXT_EXTENSIONS)
     readers = {".ply": _read_ply, ".pcd": _read_pcd, ".npy": _read_npy, ".obj": _read_obj, ".off": _read_off}
     reader = readers.get(ext, _read_text if ext in TEXT_EXTENSIONS else None)
     if reader is None:
@@ -140,6 +143,9 @@ def _read_text(path: Path) -> tuple[np.ndarray, str, None]:
     body = numbers[start:]
     if not body:
         raise InputError(f"{path}: no rows of at least 3 numbers (x y z) found")
+    count = numbers[start - 1][1].strip() if start else b""
+    if count.isdigit() and int(count) != len(body):  # a count line (.pts) that the rows do not bear out
+        raise InputError(f"{path}: header says {int(count):,} points; the file holds {len(body):,} rows")
     ncols = len(_SPLIT.split(body[0][1].strip()))
     flat = _SPLIT.split(b" ".join(ln.strip() for _, ln in body))
     try:

@@ -21,6 +21,7 @@ import numpy as np
 
 from printprep.errors import InputError, first_line
 from printprep.io.atomic import atomic_output, check_readable
+from printprep.io.claims import check_claims
 from printprep.mesh import Mesh, face_normals
 
 __all__ = ["read_mesh", "write_mesh", "MESH_EXTENSIONS", "WRITE_FORMATS", "detect_stl", "parse_off"]
@@ -37,6 +38,7 @@ class _Format:
 def read_mesh(path: Path | str) -> tuple[Mesh, str]:
     """Read a mesh; returns (mesh, format detected). Raises InputError."""
     path = check_readable(Path(path))
+    check_claims(path)
     ext = path.suffix.lower()
     fmt = next((f for f in _FORMATS.values() if f.extension == ext and f.reader), None)
     if fmt is None or fmt.reader is None:

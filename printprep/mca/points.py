@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from printprep.errors import InputError
+from printprep.io.claims import available_memory
 from printprep.mca.tuning import BYTES_PER_POINT
 
 __all__ = ["prepare_points", "check_cloud", "check_memory", "MIN_POINTS"]
@@ -35,21 +36,10 @@ def prepare_points(points: np.ndarray, *, max_points: int | None = None, voxel: 
     return points, info
 
 
-def _available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    return None
-
-
 def check_memory(n: int) -> None:
     """Refuse up front a cloud whose triangulation would not fit in memory, saying how to thin it."""
     need = n * BYTES_PER_POINT
-    avail = _available_memory()
+    avail = available_memory()
     if avail is not None and need > 0.8 * avail:
         fit = int(0.8 * avail / BYTES_PER_POINT)
         raise InputError(
