@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from printprep import backend
-from printprep.errors import BackendError
+from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh, face_areas
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
@@ -116,6 +116,21 @@ def _reversed_count(before: np.ndarray, after: np.ndarray) -> int:
     return int((pa[found] != pb[order][pos[found]]).sum())
 
 
+REPAIR_BYTES_PER_FACE = 1600  # peak memory of a repair per face: 327k faces, 179 MB here and 323 MB in PyMeshLab's child
+
+
+def check_repair_memory(faces: int) -> None:
+    """Refuse up front a mesh whose repair would not fit in memory, with the figures."""
+    from printprep.io.claims import MEMORY_SHARE, available_memory
+
+    need, avail = faces * REPAIR_BYTES_PER_FACE, available_memory()
+    if avail is not None and need > MEMORY_SHARE * avail:
+        raise InputError(
+            f"repairing {faces:,} faces needs about {need / 2**30:.1f} GiB and {avail / 2**30:.1f} GiB is available; "
+            "decimate the mesh first, or repair it on a larger machine"
+        )
+
+
 def repair(
     mesh: Mesh,
     *,
@@ -127,6 +142,7 @@ def repair(
     progress: Any = None,
 ) -> tuple[Mesh, RepairReport]:
     """Run the ladder on ``mesh`` (millimetres); returns the repaired mesh and the report."""
+    check_repair_memory(len(mesh.faces))
     say = progress or (lambda _: None)
     say("validating the input")
     first = validate(mesh)

@@ -176,3 +176,13 @@ def test_fuzz_lying_counts_are_input_errors(tmp_path, kind: str, claim: int, row
     with pytest.raises(InputError):
         read_input(path)
     assert time.perf_counter() - t < 2.0
+
+
+def test_a_repair_that_would_not_fit_is_refused_with_the_figures(monkeypatch) -> None:
+    from printprep import repair as R
+    from printprep.io import claims
+
+    monkeypatch.setattr(claims, "available_memory", lambda: 1 << 30)  # a machine with 1 GiB free
+    with pytest.raises(InputError, match=r"repairing 1,000,000 faces needs about 1\.5 GiB and 1\.0 GiB is available"):
+        R.check_repair_memory(1_000_000)
+    R.check_repair_memory(100_000)  # 0.15 GiB: fits
