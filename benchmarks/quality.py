@@ -1,4 +1,4 @@
-"""The MCA's quality bar (issue 3) on clouds sampled from the real closed meshes in tests/data/meshes.
+"""The MCA's quality on clouds sampled from the real closed meshes in tests/data/meshes.
 
     .venv/bin/python benchmarks/quality.py c3d_spot.obj 20000 1 2 3 4 5 6 7 8 9 10 11 12 13 14
     .venv/bin/python benchmarks/quality.py trimesh_20mm-xyz-cube.stl 50000 1 2 3 --noise 0.0002

@@ -8,7 +8,16 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PrintprepError", "InputError", "NotPrintable", "BackendError", "Cancelled", "first_line"]
+__all__ = ["PrintprepError", "InputError", "NotPrintable", "BackendError", "Cancelled", "first_line", "EXIT_CODES"]
+
+# The exit codes, as the README's "When it refuses" table and `printprep --help` state them (tested).
+EXIT_CODES = {
+    0: "printable (or the command did what was asked)",
+    2: "the command line is wrong",
+    3: "not printable, or does not fit",
+    4: "bad input: unreadable, truncated, a header that lies, too large for memory",
+    5: "a geometry library failed or crashed",
+}
 
 
 class PrintprepError(Exception):

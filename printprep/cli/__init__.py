@@ -8,10 +8,12 @@ from typing import Annotated
 import typer
 
 from printprep import __version__, keep_freed_memory, library_versions, no_huge_pages
+from printprep.errors import EXIT_CODES
 
 app = typer.Typer(
     name="printprep",
     help="From a 3D scan to a part that prints: mesh, repair, validate, export, report.",
+    epilog="Exit codes: " + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_CODES.items()) + ". Errors are one line on stderr.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,

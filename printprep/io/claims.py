@@ -34,7 +34,9 @@ TEXT_BYTES = 12  # memory a text cloud takes to read, per byte of the file (line
 def check_claims(path: Path) -> None:
     """An InputError (exit 4) for a header that claims more than the file can hold; nothing for other files."""
     ext = path.suffix.lower()
-    checker = {".ply": _ply, ".off": _off, ".pcd": _pcd, ".npy": _npy, ".3mf": _zip}.get(ext)
+    # (OFF needs no check here: its parser counts the records it reads against the header, and allocates by
+    # what it read, so a lie costs what the file holds and gets a more precise message)
+    checker = {".ply": _ply, ".pcd": _pcd, ".npy": _npy, ".3mf": _zip}.get(ext)
     if checker is not None:
         checker(path)
 
@@ -80,24 +82,6 @@ def _ply(path: Path) -> None:
         if count < 0 or need > remaining:
             raise _lie(path, count, {"vertex": "vertices", "face": "faces"}.get(name, f"{name} records"), remaining, record)
         remaining -= need
-
-
-def _off(path: Path) -> None:
-    head = _head(path)
-    lines = [ln.split(b"#")[0].split() for ln in head.splitlines()]
-    words = [w for ln in lines for w in ln]
-    if not words or not words[0].upper().endswith(b"OFF"):
-        return
-    counts = words[1:3]
-    try:
-        nv, nf = int(counts[0]), int(counts[1])
-    except (ValueError, IndexError):
-        return
-    remaining = path.stat().st_size - len(b" ".join(words[:4]))
-    for claim, what, record in ((nv, "vertices", 3 * ASCII_VALUE), (nf, "faces", 4 * ASCII_VALUE)):
-        if claim < 0 or claim * record > remaining:
-            raise _lie(path, claim, what, remaining, record)
-        remaining -= claim * record
 
 
 def _pcd(path: Path) -> None:

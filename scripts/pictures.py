@@ -1,0 +1,109 @@
+"""The README's and docs' pictures, made from the bundled data so that they stay true.
+
+    .venv/bin/python scripts/pictures.py          # writes docs/images/*.png (about a minute)
+
+- kitten-solid.png: the bundled kitten scan (examples/kitten.xyz, 5,210 points) and the solid `run` makes;
+- kitten-report.png: the QA report's overhang and wall-thickness pictures of it on a Prusa MK4;
+- kitten-alphas.png: `printprep alphas --preview`, the candidates side by side;
+- partial-bunny.png: the Open3D bunny (tests/data), whose base was never scanned, carved and sealed.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from printprep.io import read_cloud  # noqa: E402
+from printprep.mca import mesh_cloud  # noqa: E402
+from printprep.mesh import Mesh  # noqa: E402
+from printprep.report.pictures import picture_mesh, render_views  # noqa: E402
+
+OUT = ROOT / "docs" / "images"
+KITTEN = ROOT / "examples" / "kitten.xyz"
+
+
+def _stack(panels: list[bytes], path: Path, rows: int = 0) -> None:
+    images = [plt.imread(io.BytesIO(p)) for p in panels]
+    rows = rows or len(images)
+    fig, axes = plt.subplots(rows, 1, figsize=(12, 3.4 * rows), dpi=100)
+    for ax, img in zip(np.ravel(axes), images, strict=True):
+        ax.imshow(img)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def kitten_solid() -> None:
+    pts = read_cloud(KITTEN).points * 60.0  # as `run --scale 60`
+    fig = plt.figure(figsize=(4, 3.4), dpi=100)
+    ax = fig.add_subplot(projection="3d")
+    ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=0.3, c=pts[:, 2], cmap="viridis")
+    ax.set_axis_off()
+    ax.set_title("the scan: 5,210 points", fontsize=10)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    solid = mesh_cloud(pts).mesh
+    views = render_views(picture_mesh(solid, 60000), views=("iso", "front", "side"), size_px=(900, 340), title="the solid printprep makes")
+    images = [plt.imread(io.BytesIO(buf.getvalue())), plt.imread(io.BytesIO(views))]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 3.4), dpi=100, gridspec_kw={"width_ratios": [1, 2.6]})
+    for ax, img in zip(axes, images, strict=True):
+        ax.imshow(img)
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(OUT / "kitten-solid.png")
+    plt.close(fig)
+
+
+def kitten_report() -> None:
+    from printprep.pipeline import Job, run_job
+    from printprep.profiles import load_profile
+    from printprep.report import build_report
+
+    with tempfile.TemporaryDirectory() as tmp:
+        result = run_job(Job(input=KITTEN, profile=load_profile("prusa-mk4"), out_dir=Path(tmp), scale=60.0, report=False, export=False))
+    _, pngs = build_report(result, pictures=True)
+    _stack([pngs["overhang"], pngs["thickness"]], OUT / "kitten-report.png")
+
+
+def kitten_alphas() -> None:
+    from typer.testing import CliRunner
+
+    from printprep.cli import app
+
+    result = CliRunner().invoke(app, ["alphas", str(KITTEN), "--preview", str(OUT / "kitten-alphas.png"), "-q"])
+    assert result.exit_code == 0, result.output
+
+
+def partial_bunny() -> None:
+    pts = read_cloud(ROOT / "tests" / "data" / "clouds" / "open3d_bunnyData.pts").points * 1000.0  # metres -> mm
+    panels = []
+    for seal, title in ((False, "carved from outside: a blob (the base was never scanned)"), (None, "sealed by the minimum cut")):
+        mesh: Mesh = mesh_cloud(pts, seal=seal).mesh
+        panels.append(render_views(picture_mesh(mesh, 60000), views=("iso", "front", "side"), size_px=(1200, 340), title=title))
+    _stack(panels, OUT / "partial-bunny.png")
+
+
+def main() -> None:
+    os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
+    OUT.mkdir(parents=True, exist_ok=True)
+    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny):
+        make()
+        print(f"made {make.__name__}")
+
+
+if __name__ == "__main__":
+    main()
