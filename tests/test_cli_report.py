@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from printprep.io import read_mesh
+from printprep.io import read_cloud, read_mesh
 
 from conftest import CLOUDS, EXAMPLE, MESHES, invoke
 
@@ -54,6 +54,8 @@ def test_mesh_command_writes_a_printable_stl(runner, tmp_path) -> None:
     assert out.read_text()[:12] == "solid kitten"
     mesh, kind = read_mesh(out)
     assert kind == "STL ascii" and mesh.to_trimesh().is_volume
+    cloud = read_cloud(EXAMPLE).points
+    np.testing.assert_allclose(mesh.extents, 10.0 * np.ptp(cloud, axis=0), rtol=1e-5)  # cm -> mm
     assert "alpha" in result.output and "cm" in result.output
     solid_line = next(line for line in result.output.splitlines() if line.startswith("solid "))
     assert "carved in creases" in solid_line and "flipped for a 2-manifold" in solid_line  # what the solid rules did
@@ -89,7 +91,7 @@ def test_validate_json_schema(runner) -> None:
     assert doc["schema"] == "printprep.validation/2" and doc["printable"] is False
     assert set(doc["failed"]) >= {"boundary_edges", "non_manifold_vertices", "self_intersections"}
     ok = invoke(runner, "validate", MESHES / "trimesh_20mm-xyz-cube.stl", "--profile", "prusa-mini")
-    assert ok.exit_code == 0 and "printable" in ok.output
+    assert ok.exit_code == 0 and "verdict   printable" in ok.output.splitlines()
 
 
 def test_repair_never_touches_the_input(runner, tmp_path) -> None:
@@ -180,7 +182,8 @@ def test_batch_one_bad_file_does_not_stop_the_others(runner, tmp_path) -> None:
     rows = {line.split(",")[0]: line for line in csv[1:]}
     assert ",printable," in rows["trimesh_20mm-xyz-cube.stl"]
     assert ",failed," in rows["assimp_invalid.off"]
-    assert "summary.html" in result.output and (out / "trimesh_20mm-xyz-cube" / "trimesh_20mm-xyz-cube.stl").exists()
+    html = (out / "summary.html").read_text()
+    assert html.count("<tr>") == 4 and "assimp_invalid.off" in html and (out / "trimesh_20mm-xyz-cube" / "trimesh_20mm-xyz-cube.stl").exists()
 
 
 @pytest.mark.parametrize(

@@ -3,6 +3,7 @@ volume, and the same solid, so printprep may take whichever is installed."""
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 
 import numpy as np
@@ -15,7 +16,8 @@ from printprep.mca.delaunay import delaunay_engine
 
 from conftest import EXAMPLE, invoke, surface_sample
 
-pytest.importorskip("meshpy.tet")
+# the tests that need TetGen say so; the others (the allocator switches) run everywhere
+needs_tetgen = pytest.mark.skipif(importlib.util.find_spec("meshpy") is None, reason="MeshPy (printprep[tetgen]) is not installed")
 
 
 def _canonical(s: np.ndarray) -> np.ndarray:
@@ -31,6 +33,7 @@ def _both(monkeypatch: pytest.MonkeyPatch, points: np.ndarray, fn=analyse):  # t
     return out["qhull"], out["tetgen"]
 
 
+@needs_tetgen
 @pytest.mark.parametrize("mesh_name", ["c3d_spot.obj", "trimesh_20mm-xyz-cube.stl"])
 def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.MonkeyPatch, mesh_name: str) -> None:
     """Samples of flat CAD faces hold many coplanar fours: the two programs may tile those planes
@@ -57,6 +60,7 @@ def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.Monke
     assert (nb < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
 
 
+@needs_tetgen
 @pytest.mark.parametrize("cloud", ["kitten", "spot", "cube"])
 def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
     """Face for face the same. (With a perturbation of 1e-10 of the extent, four coplanar samples were
@@ -74,6 +78,7 @@ def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
     assert set(map(tuple, fa)) == set(map(tuple, fb))
 
 
+@needs_tetgen
 def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
     assert delaunay_engine() == "tetgen"  # installed here
@@ -88,6 +93,7 @@ def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
         delaunay_engine()
 
 
+@needs_tetgen
 def test_when_tetgen_fails_an_automatic_choice_goes_to_qhull(monkeypatch: pytest.MonkeyPatch) -> None:
     """TetGen stops with an error on coplanar points in 3D (planar clouds never reach it: they are
     triangulated in their plane). Chosen automatically, Qhull takes over; chosen by name, the
@@ -108,6 +114,7 @@ def test_when_tetgen_fails_an_automatic_choice_goes_to_qhull(monkeypatch: pytest
     assert analyse(flat).tri.engine == "qhull"  # planar: 2D, always Qhull
 
 
+@needs_tetgen
 def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_path) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "tetgen")
     res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k.stl")
@@ -121,7 +128,8 @@ def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_pa
 def test_no_huge_pages_turns_numpys_madvise_off_unless_the_user_chose(monkeypatch: pytest.MonkeyPatch) -> None:
     from printprep import no_huge_pages
 
-    multiarray = np._core.multiarray  # type: ignore[attr-defined]
+    core = getattr(np, "_core", None) or np.core  # NumPy 2 and 1.26
+    multiarray = core.multiarray  # type: ignore[attr-defined]
     if not hasattr(multiarray, "_get_madvise_hugepage"):
         pytest.skip("this NumPy has no huge-page switch")
     before = multiarray._get_madvise_hugepage()

@@ -86,19 +86,24 @@ def _check_solid(res, truth, pts, *, volume_rel: float) -> tuple[float, float]:
     out = res.mesh.to_trimesh()
     import trimesh
 
+    from printprep.analysis.deviation import point_mesh_distance
+
     sample, _ = trimesh.sample.sample_surface(out, 10_000, seed=5)
     _, d_surface, _ = closest_point(truth, sample)
-    _, d_points, _ = closest_point(out, pts[:: max(1, len(pts) // 10_000)])
+    d_points = point_mesh_distance(res.mesh, pts)  # every input point
     return float(np.percentile(d_surface, 99) / truth.scale), float(d_points.max() / truth.scale)
 
 
-def test_auto_spot_is_a_faithful_watertight_solid(spot_20k) -> None:
-    pts, truth = spot_20k
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_auto_spot_is_a_faithful_watertight_solid(seed: int) -> None:
+    """Spot 20k, three of the benchmark's 14 seeds (benchmarks/quality.py: p99 0.097-0.116%, volume -0.16 to
+    -0.18%, every point within 0.46%); the limits are 1.25 x the worst of those."""
+    pts, truth = surface_sample("c3d_spot.obj", 20_000, seed=seed)
     res = mesh_cloud(pts)
     assert res.rule == "auto" and res.solid_rule
-    p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
-    assert p99 < 0.004  # 99% of the surface within 0.4% of the diagonal
-    assert p99 < 0.002  # 0.107% (with pockets alone 0.147%, with neither pockets nor creases 0.260%)
+    p99, worst = _check_solid(res, truth, pts, volume_rel=0.0023)
+    assert p99 < 0.00145  # (with pockets alone 0.147%, with neither pockets nor creases 0.260%)
+    assert worst < 0.005
 
 
 @pytest.mark.parametrize("seed", [3, 11])
@@ -196,31 +201,29 @@ def test_no_pockets_where_the_cloud_has_large_holes() -> None:
 
 def test_auto_spot_with_noise() -> None:
     pts, truth = surface_sample("c3d_spot.obj", 20_000, noise=0.0002)
-    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-    assert p99 < 0.004
-    assert worst < 0.005  # every input point (every second) within 0.5% of the diagonal: 0.28%
+    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.0013)  # -0.09 to -0.10%
+    assert p99 < 0.00135  # 0.105-0.108%
+    assert worst < 0.005  # every input point within 0.5% of the diagonal: 0.11%
 
 
 def test_auto_spot_50k_every_point_near_surface() -> None:
     """At 50k points every input point lies within 0.5% of the diagonal from the surface (worst of every
     fifth point 0.35%); before pockets and the half-spacing uncover depth, 11 of the 50k did not."""
     pts, truth = surface_sample("c3d_spot.obj", 50_000)
-    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-    assert p99 < 0.002  # 0.056% (0.086% before creases)
-    assert worst < 0.005
+    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.001)  # -0.06%
+    assert p99 < 0.0007  # 0.053-0.056% (0.086% before creases)
+    assert worst < 0.005  # 0.09%
 
 
-def test_auto_cube_volume() -> None:
-    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
-    _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-
-
-def test_auto_cube_surface_follows_engraving() -> None:
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_auto_cube_surface_follows_engraving(seed: int) -> None:
     """The cube's letters are engraved 0.5 mm deep, 3 point spacings at 20k points. Pockets open them
-    and creases their inner corners: 99th percentile 0.59% of the diagonal with pockets alone, 0.33% now."""
-    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000)
-    p99, _ = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.01)
-    assert p99 < 0.004
+    and creases their inner corners: 99th percentile 0.59% of the diagonal with pockets alone, 0.53-0.56%
+    before creases; benchmarks/quality.py, 6 seeds: 0.316-0.348%, volume -0.05 to -0.07%, every point within 0.49%."""
+    pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 20_000, seed=seed)
+    p99, worst = _check_solid(mesh_cloud(pts), truth, pts, volume_rel=0.0009)
+    assert p99 < 0.0042
+    assert worst < 0.005
 
 
 def _pocketed(an, alpha: float) -> np.ndarray:
@@ -371,8 +374,8 @@ def test_auto_cube_surface_follows_engraving_at_50k() -> None:
     """Pockets open the engraved letters and creases their inner corners (before either, 99th percentile 0.58% at 50k points)."""
     pts, truth = surface_sample("trimesh_20mm-xyz-cube.stl", 50_000)
     res = mesh_cloud(pts)
-    p99, _ = _check_solid(res, truth, pts, volume_rel=0.002)  # -0.03% (+0.07% before creases, +0.22% before pockets)
-    assert p99 < 0.004  # 0.173% (0.369% before creases)
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.0006)  # -0.03% (+0.07% before creases, +0.22% before pockets)
+    assert p99 < 0.0022  # 0.167-0.178% (0.369% before creases)
 
 
 def test_auto_spot_every_point_near_surface(spot_20k) -> None:

@@ -71,7 +71,9 @@ def test_wrap_repairs_a_self_intersecting_shell() -> None:
     fixed, rep = repair(mesh, wrap=True)
     wrap = [s for s in rep.steps if s.name == "wrap"][0]
     assert rep.after.printable
-    assert wrap.changes["max_deviation_mm"] > 0 and wrap.changes["volume_after_mm3"] > 0
+    diag = mesh.diagonal
+    assert 0 < wrap.changes["max_deviation_mm"] < 0.042 * diag  # measured 3.3% of the diagonal (alpha 1%, thin parts)
+    assert wrap.changes["volume_after_mm3"] == pytest.approx(mesh.volume, rel=0.05)  # +1 to +2% (an offset surface)
 
 
 def _segfault(*_: object) -> None:

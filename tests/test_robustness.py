@@ -123,6 +123,16 @@ def test_memory_estimate_refuses_before_work() -> None:
         check_memory(10**12)
 
 
+def _rss_mb(pid: int) -> float:
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
 def test_sigterm_during_meshing_exits_promptly(tmp_path) -> None:
     pts = sphere_points(150_000)
     cloud = tmp_path / "big.npy"
@@ -130,7 +140,12 @@ def test_sigterm_during_meshing_exits_promptly(tmp_path) -> None:
     out = tmp_path / "big.stl"
     proc = subprocess.Popen([sys.executable, "-m", "printprep", "mesh", str(cloud), "-o", str(out), "-q"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    time.sleep(2.5)
+    # wait until it is meshing, not importing: the triangulation of 150k points takes the process past
+    # 300 MB (the interpreter and its libraries take about 100 MB)
+    deadline = time.time() + 60
+    while time.time() < deadline and _rss_mb(proc.pid) < 300 and proc.poll() is None:
+        time.sleep(0.05)
+    assert proc.poll() is None and _rss_mb(proc.pid) >= 300, "the signal must reach the meshing"
     proc.send_signal(signal.SIGTERM)
     start = time.time()
     _, err = proc.communicate(timeout=60)

@@ -245,9 +245,10 @@ def write_report(result: JobResult, html_path: Path, *, pictures: bool = True, a
     html_path = Path(html_path)
     report, pngs = build_report(result, pictures=pictures, analyses=analyses)
     json_path = html_path.with_suffix(".json")
-    with atomic_output(json_path) as tmp:
-        tmp.write_text(dumps(report))
     embedded = {k: base64.b64encode(v).decode("ascii") for k, v in pngs.items()}
+    page, record = render_html(report, embedded), dumps(report)  # both made before either is written
+    with atomic_output(json_path) as tmp:
+        tmp.write_text(record)
     with atomic_output(html_path) as tmp:
-        tmp.write_text(render_html(report, embedded), encoding="utf-8")
+        tmp.write_text(page, encoding="utf-8")
     return [html_path, json_path]
