@@ -206,6 +206,7 @@ def test_auto_spot_with_noise() -> None:
     assert worst < 0.005  # every input point within 0.5% of the diagonal: 0.11%
 
 
+# 100k points (Spot and the cube, with and without noise) are measured by benchmarks/quality.py (benchmarks/README.md).
 def test_auto_spot_50k_every_point_near_surface() -> None:
     """At 50k points every input point lies within 0.5% of the diagonal from the surface (worst of every
     fifth point 0.35%); before pockets and the half-spacing uncover depth, 11 of the 50k did not."""
