@@ -45,6 +45,7 @@ class Job:
     accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
     base: bool = False  # a cloud scanned from one side is closed across its opening (else not printable)
     accept_small: bool = False  # a part too small for the nozzle is a warning, not a fail
+    cleaning: dict[str, Any] = field(default_factory=dict)  # mca.cleaning.clean_points's options for a cloud
 
 
 @dataclass

@@ -18,6 +18,7 @@ from printprep.export import prepare, write_outputs
 from printprep.io import Cloud, check_complete, check_output_path, output_folder, read_input
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
+from printprep.mca.cleaning import clean_points
 from printprep.mesh import Mesh
 from printprep.printer import measure_walls, printer_checks
 from printprep.repair import repair
@@ -39,6 +40,7 @@ def load_part(
     progress: Progress | None = None,
     meanwhile: Callable[[], object] | None = None,
     accept_truncated: bool = False,
+    cleaning: dict[str, Any] | None = None,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
     ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud."""
@@ -55,7 +57,9 @@ def load_part(
                             "truncated": truncated}
     mca = None
     if cloud is not None:
-        points, thin = prepare_points(cloud.points, max_points=max_points, voxel=voxel)
+        raw, cleaned = clean_points(cloud.points, **(cleaning or {})) if cleaning else (cloud.points, None)
+        points, thin = prepare_points(raw, max_points=max_points, voxel=voxel)
+        info["cleaning"] = cleaned
         info.update(points_in_file=cloud.n_read, points=len(cloud.points), nan_rows_dropped=cloud.n_nonfinite,
                     duplicates_merged=cloud.n_duplicates, thinning=thin, bounds=cloud.bounds.tolist(),
                     organized=cloud.organized)
@@ -81,7 +85,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     mesh, cloud, mca, info, timings = load_part(
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
-        accept_truncated=job.accept_truncated,
+        accept_truncated=job.accept_truncated, cleaning=job.cleaning,
     )
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     t = time.perf_counter()

@@ -81,5 +81,23 @@ ACCEPT_TRUNCATED_HELP = "Go on with what a truncated file holds (recorded in the
 ACCEPT_SMALL_HELP = "A part too small for the nozzle is a warning instead of exit 3 (set --units or --scale if the file is in other units)."
 
 
+CLEAN_HELP = "Before meshing: remove stray points, the dominant plane (a table) and all but the largest piece (= --remove-outliers --remove-plane --largest-cluster)."
+CROP_HELP = "Before meshing: keep the points inside this box, xmin,ymin,zmin,xmax,ymax,zmax in the cloud's units."
+
+
+def cleaning_options(clean: bool, remove_outliers: bool, remove_plane: bool, largest_cluster: bool, crop: str | None) -> dict[str, Any]:
+    """``mca.cleaning.clean_points``'s options from the command line's."""
+    from printprep.errors import InputError
+
+    box = None
+    if crop:
+        try:
+            box = tuple(float(v) for v in crop.split(","))
+        except ValueError:
+            raise InputError(f"--crop {crop!r}: expected six numbers separated by commas") from None
+    out = {"outliers": clean or remove_outliers, "plane": clean or remove_plane, "cluster": clean or largest_cluster, "box": box}
+    return out if any(out.values()) else {}
+
+
 def profile_option_help() -> str:
     return "Printer profile: a bundled or user profile name (printprep profiles list) or a .toml path."

@@ -13,8 +13,11 @@ from printprep.cli import app
 from printprep.cli._common import (
     ACCEPT_SMALL_HELP,
     ACCEPT_TRUNCATED_HELP,
+    CLEAN_HELP,
+    CROP_HELP,
     Status,
     Units,
+    cleaning_options,
     handle_errors,
     out,
     profile_option_help,
@@ -105,10 +108,16 @@ def export(
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
     base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
     accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
+    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
+    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
+    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
+    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
+    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
-               accept_truncated=accept_truncated, base=base, accept_small=accept_small)
+               accept_truncated=accept_truncated, base=base, accept_small=accept_small,
+               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop))
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)
@@ -134,10 +143,16 @@ def run(
     accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
     base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
     accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
+    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
+    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
+    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
+    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
+    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
-               accept_truncated=accept_truncated, base=base, accept_small=accept_small)
+               accept_truncated=accept_truncated, base=base, accept_small=accept_small,
+               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop))
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)

@@ -9,10 +9,11 @@ import numpy as np
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import Status, Units, handle_errors, out, warn
+from printprep.cli._common import CLEAN_HELP, CROP_HELP, Status, Units, cleaning_options, handle_errors, out, warn
 from printprep.errors import InputError, NotPrintable
 from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
 from printprep.mca import analyse, extract, prepare_points, uses_solid
+from printprep.mca.cleaning import clean_points
 from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mesh import Mesh
 from printprep.units import to_mm_factor
@@ -57,12 +58,19 @@ def mesh(
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
     base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
+    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
+    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
+    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
+    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
+    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
 ) -> None:
     """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
     check_output_path(output, inputs=[cloud])
     c = read_cloud(cloud)
-    points, thin = prepare_points(c.points, max_points=max_points, voxel=voxel)
+    options = cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop)
+    raw, cleaned = clean_points(c.points, **options) if options else (c.points, None)
+    points, thin = prepare_points(raw, max_points=max_points, voxel=voxel)
     factor = to_mm_factor(units.value)
     with Status(quiet) as status:
         an = analyse(points, progress=status, carving=uses_solid(alpha, solid), alpha=alpha)
@@ -81,6 +89,9 @@ def mesh(
             val.checks.append(one_view)
         write_mesh(part, output, kind)
     spec = res.spectrum
+    if cleaned is not None:
+        out.print("cleaned   " + ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in cleaned.items() if isinstance(v, int) and k not in ("before", "after"))
+                  + f": {cleaned['before']} -> {cleaned['after']} points")
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
               f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
     out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded; Delaunay by {ENGINE_NAMES[res.delaunay]})")

@@ -59,6 +59,7 @@ from printprep.mca.tuning import (
     POCKET_MOUTH,
     POCKET_RUNGS,
     REGION_SHARE,
+    SEAL_ROUGHNESS,
     UNCOVER_DEPTH,
     UNCOVER_DEPTH_SPARSE,
     UNCOVER_HEIGHT,
@@ -240,14 +241,26 @@ def extract(
     sealing = False
     if solid_rule:
         sealing = _seals(an, value, rule_name) if seal is None else (seal and an.tri.dim == 3)
-    mask, mesh, index, stats, warnings = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold,
-                                                thickness, name, timings, say)
-    if seal is None and not sealing and "fidelity" in stats and not _faithful(stats["fidelity"]) and _planes_hold(an):
-        # carving sealed within a few spacings but buried or dropped scanned points: an opening it leaked through
-        # into a thin part (a mug's floor with its bottom unscanned); the cut seals it instead
-        mask, mesh, index, stats, warnings = _build(an, value, rule_name, solid_rule, True, None, hole_threshold, region_threshold,
-                                                    thickness, name, timings, say)
-        stats["sealed_after_carving"] = True
+    built = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold, thickness, name, timings, say)
+    if seal is None and "fidelity" in built[3]:
+        # The cut is for clouds with openings (they sealed only above DENSE_MULTIPLE spacings), and for clouds that
+        # carving sealed but whose scanned points it buried or dropped (a mug's floor with its bottom unscanned).
+        # Each is compared with the other method's solid, and the one that keeps more scanned points on its surface
+        # stands; on a tie, the one with less surface spanning what was not scanned (a torus with its base unscanned:
+        # both keep every point, carving bridges 32% of its surface, the cut 7%), then carving. A ball whose contact
+        # with a table was cleaned away seals at 16 spacings, yet carving keeps every point on it, where the cut of
+        # its cospherical samples lost 30%.
+        other = None
+        if sealing:
+            other = _build(an, value, rule_name, solid_rule, False, proposed, hole_threshold, region_threshold, thickness, name, timings, say)
+            if _fidelity_key(other) <= _fidelity_key(built):
+                built = other
+        elif not _faithful(built[3]["fidelity"]) and _planes_hold(an):
+            other = _build(an, value, rule_name, solid_rule, True, None, hole_threshold, region_threshold, thickness, name, timings, say)
+            if _fidelity_key(other) < _fidelity_key(built):
+                built = other
+                built[3]["sealed_after_carving"] = True
+    mask, mesh, index, stats, warnings = built
     stats = {**extra, **stats}
     if "fidelity" in stats and (stats.get("sealed_by_cut") or stats.get("sealed_after_carving")):
         stats["one_view"] = stats["fidelity"]["unscanned_share"] > ONE_VIEW_SHARE
@@ -288,17 +301,25 @@ def _build(
     return mask, mesh, index, stats, warnings
 
 
+def _fidelity_key(built: tuple[Any, ...]) -> tuple[int, float]:
+    """(scanned points off the surface, share of the surface spanning what was not scanned) of a ``_build``."""
+    fid = built[3]["fidelity"]
+    return int(fid["points_off"]), round(float(fid["unscanned_share"]), 3)
+
+
 def _faithful(fidelity: dict[str, Any]) -> bool:
     return bool(fidelity["points_off"] <= FIDELITY_MAX_SHARE * fidelity["points"])
 
 
 def _planes_hold(an: Analysis) -> bool:
-    """Whether the cloud's neighbourhoods are mostly flat, so that its tangent planes (and normals) mean something."""
+    """Whether the cloud's neighbourhoods are mostly flat enough for its normals to be oriented and voted with
+    (SEAL_ROUGHNESS: looser than the creases' planes, which locate a surface rather than a side)."""
     tri = an.tri
     if tri.dim != 3:
         return False
     ensure_normals(tri)
-    return tri.roughness is not None and bool(np.median(tri.roughness) < CREASE_ROUGHNESS)
+    return tri.roughness is not None and bool(np.median(tri.roughness) < SEAL_ROUGHNESS)
+
 
 def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[float, str, dict[str, Any], Any]:
     """(alpha, rule name, the rule's figures, (alpha, pockets and normals) proposed early by auto, or None)."""

@@ -11,7 +11,7 @@ __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_REACH", "CREASE_ROUGHNESS",
-    "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT",
+    "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
@@ -51,7 +51,8 @@ CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no cr
 SEAL_VOTE = 16.0  # each sample's vote for its tetrahedron in front (outside) and behind (inside); under 8, Spot came out hollow
 SEAL_AREA = 1.0  # the cost of cutting a facet, per spacing squared of its area
 SEAL_ACROSS = 1.0  # the cost, in the orienting tree, of a step along the normals (across a thin wall)
-SEAL_SEED_AGREEMENT = 0.7  # |cos| between a normal and the sealed solid's boundary normals round it, to be a seed
+SEAL_SEED_AGREEMENT = 0.7
+SEAL_ROUGHNESS = 0.02  # a cloud whose median roughness is under this is sealed by the cut (a stereo scan of a mug: 0.012)  # |cos| between a normal and the sealed solid's boundary normals round it, to be a seed
 
 # -- fidelity to the scan (algorithm.py; the verdict's scan_fidelity check) ------------------------------
 FIDELITY_TOLERANCE = 0.005  # x the bounding-box diagonal: a scanned point farther than this from the surface is off it
