@@ -118,7 +118,7 @@ def main() -> None:
         for n in args.sizes:
             for noise in args.noise:
                 pts = base_unscanned(tm, up, n, args.drop, noise)
-                methods = [("printprep carve", {"seal": False}), ("printprep (seal)", {})]
+                methods = [("printprep carve", {"seal": False}), ("printprep (auto)", {})]
                 for label, options in methods:
                     t = time.perf_counter()
                     mesh = mesh_cloud(pts, **options).mesh
