@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
@@ -423,7 +424,8 @@ def _coverage(an: Analysis, mask: np.ndarray, facets: np.ndarray) -> dict[str, A
 
 def _fidelity(an: Analysis, mesh: Mesh, index: np.ndarray) -> dict[str, Any]:
     """How well the surface keeps to the scan: the points farther than FIDELITY_TOLERANCE x the diagonal
-    from it (only points that are not its vertices are measured), and the share of its area in faces
+    from it (only points that are not its vertices are measured; ``worst`` is exact for those farther than
+    the tolerance, an upper bound for the others), and the share of its area in faces
     wider than the sampling (UNSCANNED_RADIUS), where it spans what was not scanned: a sealed opening,
     or a concavity bridged."""
     from printprep.analysis.deviation import point_mesh_distance
@@ -432,8 +434,13 @@ def _fidelity(an: Analysis, mesh: Mesh, index: np.ndarray) -> dict[str, Any]:
     on = np.zeros(len(an.points), bool)
     on[index] = True
     off = np.flatnonzero(~on)
-    dist = point_mesh_distance(mesh, an.points[off]) if len(off) else np.zeros(0)
     tolerance = FIDELITY_TOLERANCE * diag
+    dist = np.zeros(0)
+    if len(off):  # a point whose nearest vertex is within the tolerance is within it; only the others are measured
+        dist, _ = cKDTree(mesh.vertices, balanced_tree=False, compact_nodes=False).query(an.points[off])
+        far = dist > tolerance
+        if far.any():
+            dist[far] = point_mesh_distance(mesh, an.points[off[far]])  # (270k points: 0.93 -> 0.3 s)
     tri = mesh.vertices[mesh.faces]
     a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
     area = face_areas(mesh.vertices, mesh.faces)
