@@ -45,10 +45,11 @@ from printprep.mca.pockets import pockets
 from printprep.mca.points import check_cloud
 from printprep.mca.regions import carve, drop_small_regions, fill_voids, paper_solid, solid_components
 from printprep.mca.seal import cut_solid, oriented_normals
-from printprep.mca.tangent_planes import gaps_and_sides, outward_normals
+from printprep.mca.tangent_planes import gaps_and_sides, noise_level, outward_normals
 from printprep.mca.tuning import (
     BRIDGING_MULTIPLE,
     CREASE_CLEARANCE,
+    CREASE_NOISE,
     CREASE_REACH,
     CREASE_ROUGHNESS,
     DENSE_MULTIPLE,
@@ -363,7 +364,10 @@ def _solid(
         carved, mask = mask, mask & ~pocket
         # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
         normals = outward_normals(tri, boundary_normals_after(tri, sums, carved, mask))
-        mask, creased = creases(tri, mask, normals, clearance=CREASE_CLEARANCE * an.spacing, reach=CREASE_REACH * an.spacing,
+        # the clearance clears the scan's noise too: at 0.1 spacings, noise of 0.15 spacings (a torus, 270k points,
+        # 0.02% of the diagonal) had creases peel 272k tetrahedra off and make_manifold flip 52k back
+        clearance = max(CREASE_CLEARANCE * an.spacing, CREASE_NOISE * noise_level(tri))
+        mask, creased = creases(tri, mask, normals, clearance=clearance, reach=CREASE_REACH * an.spacing,
                                 max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
         stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
     mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=not sealing, star=an.star)

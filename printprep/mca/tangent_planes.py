@@ -13,7 +13,7 @@ from scipy.sparse import csr_matrix
 
 from printprep.mca.delaunay import Triangulation, _by_chunks
 
-__all__ = ["sample_gap", "gaps_and_sides", "outward_normals", "crease_sides"]
+__all__ = ["noise_level", "sample_gap", "gaps_and_sides", "outward_normals", "crease_sides"]
 
 
 def sample_gap(tri: Triangulation, tets: np.ndarray | None = None) -> np.ndarray:
@@ -81,3 +81,28 @@ def _plane_of(
     good = flat[simplices]
     q = simplices[np.arange(len(simplices)), np.argmin(np.where(good | ~good.any(axis=1, keepdims=True), distance, np.inf), axis=1)]
     return q, np.einsum("ij,ij->i", centroid - coords[q], normals[q])
+
+
+def noise_level(tri: Triangulation, sample: int = 20_000, seed: int = 0) -> float:
+    """The scan's noise, in cloud units: the median, over a sample of points, of the spread of each point's
+    neighbours (``tri.near``) about the quadric that fits them best in the frame of its tangent plane. A
+    quadric takes the surface's curvature out (a plane's residual does not: clean Spot 20k, 0.10 spacings),
+    so a clean sample reads about 0 and noise of sigma reads sigma."""
+    assert tri.normals is not None and tri.near is not None
+    n = len(tri.coords)
+    pick = np.random.default_rng(seed).choice(n, min(sample, n), replace=False)
+    normal = tri.normals[pick]
+    helper = np.where(np.abs(normal[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(normal, u)
+    q = tri.coords[tri.near[pick]] - tri.coords[pick][:, None, :]
+    x, y, z = (np.einsum("nkj,nj->nk", q, axis) for axis in (u, v, normal))
+    basis = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=2)  # (n, k, 6)
+    gram = np.einsum("nki,nkj->nij", basis, basis) + 1e-12 * np.eye(6)
+    rhs = np.einsum("nki,nk->ni", basis, z)
+    coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
+    residual = z - np.einsum("nki,ni->nk", basis, coef)
+    k = residual.shape[1]
+    spread = np.sqrt((residual**2).sum(axis=1) / max(k - 6, 1))
+    return float(np.median(spread) * tri.scale)

@@ -10,7 +10,7 @@ from __future__ import annotations
 __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
-    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_REACH", "CREASE_ROUGHNESS",
+    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
@@ -44,6 +44,7 @@ AUTO_ESCAPE = (min(AUTO_LADDER[0], POCKET_RUNGS[0]), 8.0)
 # carved: a simplex within CREASE_REACH of a sample whose centroid lies over CREASE_CLEARANCE outside the
 # tangent plane of its nearest vertex (a flat one, roughness under CREASE_ROUGHNESS, preferred)
 CREASE_CLEARANCE = 0.1  # cube 20k, 6 seeds: surface p99 0.53-0.56% without creases -> 0.31-0.36%; 0.25: more points left over
+CREASE_NOISE = 2.0  # ... or this many times the scan's noise (tangent_planes.noise_level), if larger: clean Spot reads 0.02-0.04 spacings
 CREASE_REACH = 3.0  # without a reach, tunnels 12% of the diagonal deep into the cube; 2: p99 up to 0.38%
 CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no creases (a few dozen points)
 
