@@ -11,11 +11,13 @@ facet_graph.py         the facets as a graph, and each simplex's widest passage 
 regions.py             step 4: the kept simplices (the paper's rule, or carved from outside), voids, regions
 tangent_planes.py      the samples' tangent planes, seen from the simplices (for the three below)
 seal.py                clouds with unscanned openings: inside and outside by a minimum cut
+cleaning.py            before meshing: stray points, the table, the clutter, a crop box
 pockets.py             dense clouds: the grooves a smaller alpha opens
 creases.py             dense clouds: what lies outside the samples' tangent planes
 manifold_repair.py     the boundary made a closed 2-manifold, by flipping simplices
 uncover.py             points buried under the surface exposed (the surface stays a closed 2-manifold)
 boundary.py            step 5: the faces two kept simplices do not share, oriented outward; singular elements
+fidelity.py            how well the solid keeps to the scan (the verdict's scan_fidelity and one_view)
 planar.py              planar clouds: the sheet, or a plate ``--thickness`` thick
 tuning.py              every tuned constant, with what was measured
 algorithm.py           ``analyse`` (steps 1-3, once per cloud) and ``extract`` (steps 3-5, per alpha)

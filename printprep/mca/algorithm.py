@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
@@ -39,6 +38,7 @@ from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_n
 from printprep.mca.creases import creases
 from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
 from printprep.mca.facet_graph import Dual, dual_graph
+from printprep.mca.fidelity import explain_open_scan, fidelity
 from printprep.mca.manifold_repair import VertexStar, join_points, make_manifold
 from printprep.mca.planar import extrude, sheet_faces
 from printprep.mca.pockets import pockets
@@ -47,14 +47,12 @@ from printprep.mca.regions import carve, drop_small_regions, fill_voids, paper_s
 from printprep.mca.seal import cut_solid, oriented_normals
 from printprep.mca.tangent_planes import gaps_and_sides, noise_level, outward_normals
 from printprep.mca.tuning import (
-    BRIDGING_MULTIPLE,
     CREASE_CLEARANCE,
     CREASE_NOISE,
     CREASE_REACH,
     CREASE_ROUGHNESS,
     DENSE_MULTIPLE,
     FIDELITY_MAX_SHARE,
-    FIDELITY_TOLERANCE,
     ONE_VIEW_SHARE,
     PLANAR_TOLERANCE,
     POCKET_DEPTH,
@@ -66,10 +64,9 @@ from printprep.mca.tuning import (
     UNCOVER_DEPTH_SPARSE,
     UNCOVER_HEIGHT,
     UNCOVER_RADIUS,
-    UNSCANNED_RADIUS,
 )
 from printprep.mca.uncover import uncover
-from printprep.mesh import Mesh, face_areas
+from printprep.mesh import Mesh
 
 __all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside"]
 
@@ -267,7 +264,7 @@ def extract(
     if "fidelity" in stats and (stats.get("sealed_by_cut") or stats.get("sealed_after_carving")):
         stats["one_view"] = stats["fidelity"]["unscanned_share"] > ONE_VIEW_SHARE
     if solid_rule and an.tri.dim == 3:
-        _explain_open_scan(stats, warnings, extra, len(an.points))
+        explain_open_scan(stats, warnings, extra, len(an.points))
     return MCAResult(
         mesh=mesh, point_index=index, rule=rule_name, alpha=value, solid_rule=solid_rule, planar=an.planar,
         spectrum={"min": an.spec.min, "median": an.spec.median, "max": an.spec.max}, n_points=len(an.points),
@@ -299,7 +296,7 @@ def _build(
     stats.update(_coverage(an, mask, facets))
     if solid_rule and an.tri.dim == 3:
         with _timed(timings, "fidelity"):
-            stats["fidelity"] = _fidelity(an, mesh, index)
+            stats["fidelity"] = fidelity(an.points, an.spacing, mesh, index)
     return mask, mesh, index, stats, warnings
 
 
@@ -426,42 +423,6 @@ def _coverage(an: Analysis, mask: np.ndarray, facets: np.ndarray) -> dict[str, A
             "points_on_surface": float(on_surface.mean()), "points_missed": int((~touched).sum())}
 
 
-def _fidelity(an: Analysis, mesh: Mesh, index: np.ndarray) -> dict[str, Any]:
-    """How well the surface keeps to the scan: the points farther than FIDELITY_TOLERANCE x the diagonal
-    from it (only points that are not its vertices are measured; ``worst`` is exact for those farther than
-    the tolerance, an upper bound for the others), and the share of its area in faces
-    wider than the sampling (UNSCANNED_RADIUS), where it spans what was not scanned: a sealed opening,
-    or a concavity bridged."""
-    from printprep.analysis.deviation import point_mesh_distance
-
-    diag = float(np.linalg.norm(np.ptp(an.points, axis=0)))
-    on = np.zeros(len(an.points), bool)
-    on[index] = True
-    off = np.flatnonzero(~on)
-    tolerance = FIDELITY_TOLERANCE * diag
-    dist = np.zeros(0)
-    if len(off):  # a point whose nearest vertex is within the tolerance is within it; only the others are measured
-        dist, _ = cKDTree(mesh.vertices, balanced_tree=False, compact_nodes=False).query(an.points[off])
-        far = dist > tolerance
-        if far.any():
-            dist[far] = point_mesh_distance(mesh, an.points[off[far]])  # (270k points: 0.93 -> 0.3 s)
-    tri = mesh.vertices[mesh.faces]
-    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
-    area = face_areas(mesh.vertices, mesh.faces)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        radius = a * b * c / np.maximum(4.0 * area, 1e-300)
-    wide = radius > UNSCANNED_RADIUS * an.spacing
-    total = float(area.sum())
-    return {
-        "tolerance": tolerance,
-        "points_off": int((dist > tolerance).sum()),
-        "points": len(an.points),
-        "worst": float(dist.max()) if len(dist) else 0.0,
-        "unscanned_area": float(area[wide].sum()),
-        "unscanned_share": float(area[wide].sum() / total) if total > 0 else 0.0,
-    }
-
-
 def _dense(an: Analysis, alpha: float) -> bool:
     return alpha <= DENSE_MULTIPLE * an.spacing
 
@@ -500,35 +461,3 @@ def _ahead(tri: Any) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     left them (TetGen)."""
     ensure_normals(tri)
     return gaps_and_sides(tri, CREASE_ROUGHNESS)
-
-
-def _explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
-    missed = stats["points_missed"]
-    if stats.get("one_view"):
-        warnings.append(
-            f"the cloud looks like a scan from one side: {stats['fidelity']['unscanned_share']:.0%} of the closed surface spans "
-            "what was not scanned. Give --base to close it with a back across the opening (a relief, a bust)"
-        )
-    elif stats.get("sealed_by_cut"):
-        fid = stats["fidelity"]
-        warnings.append(
-            f"the cloud has unscanned openings (it sealed only at alpha = {extra.get('multiple_of_spacing', 0):.0f} x the point "
-            f"spacing): they were closed by the surface of least area across them, {fid['unscanned_share']:.0%} of the surface; "
-            "look at the pictures in the report (printprep run) to check the closure"
-        )
-    elif extra and not extra.get("plateau", True):
-        warnings.append(
-            "no alpha sealed the cloud into a solid: it looks like an open scan (one view) or a very sparse one; "
-            "scan the object from all sides, or give an alpha and check the result with 'printprep alphas'"
-        )
-    elif extra and extra.get("multiple_of_spacing", 0) > BRIDGING_MULTIPLE:
-        warnings.append(
-            f"the cloud only sealed at alpha = {extra['multiple_of_spacing']:.0f} x the point spacing: it has holes much larger "
-            "than its sampling (an unscanned base or side), and the solid bridges them and concavities with large flat "
-            "faces; check the deviation in the report, or choose a smaller alpha with 'printprep alphas' and --solid"
-        )
-    elif missed > 0.01 * n:
-        warnings.append(
-            f"{missed} of {n} points ({missed / n:.1%}) lie outside the solid: the cloud may be an open scan "
-            "(one view) or hold outliers; compare alphas with 'printprep alphas'"
-        )

@@ -55,7 +55,7 @@ SEAL_ACROSS = 1.0  # the cost, in the orienting tree, of a step along the normal
 SEAL_SEED_AGREEMENT = 0.7
 SEAL_ROUGHNESS = 0.02  # a cloud whose median roughness is under this is sealed by the cut (a stereo scan of a mug: 0.012)  # |cos| between a normal and the sealed solid's boundary normals round it, to be a seed
 
-# -- fidelity to the scan (algorithm.py; the verdict's scan_fidelity check) ------------------------------
+# -- fidelity to the scan (fidelity.py; the verdict's scan_fidelity check) -------------------------------
 FIDELITY_TOLERANCE = 0.005  # x the bounding-box diagonal: a scanned point farther than this from the surface is off it
 FIDELITY_MAX_SHARE = 0.01  # more of the points off the surface than this: not the scanned part (a blob), not printable
 # a sealed cloud whose closure is more than this share of the surface was scanned from one side: base
