@@ -42,6 +42,23 @@ def spot_points(n: int, seed: int = 7) -> np.ndarray:
     return pts * (100.0 / tm.scale)
 
 
+def torus_points(n: int, seed: int = 7) -> np.ndarray:
+    """Uniform by area on a torus of major radius 40 mm and minor radius 14 mm (a thick ring: a shape of
+    another kind than Spot, genus 1)."""
+    import trimesh
+
+    tm = trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
+    return trimesh.sample.sample_surface(tm, n, seed=seed)[0]
+
+
+def _noisy(pts: np.ndarray, noise: float, seed: int = 8) -> np.ndarray:
+    """Gaussian noise of ``noise`` x the bounding-box diagonal, as a scanner's."""
+    if not noise:
+        return pts
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    return pts + np.random.default_rng(seed).normal(scale=noise * diag, size=pts.shape)
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -69,16 +86,18 @@ def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
     wall = time.perf_counter() - s
     tm = result.timings
     t = {"load": tm["load"]}
-    for stage in ("delaunay", "radii", "alpha", "manifold", "boundary"):
-        t[stage] = tm[f"mca_{stage}"]
+    for stage in ("delaunay", "radii", "alpha", "manifold", "boundary", "fidelity"):
+        t[stage] = tm.get(f"mca_{stage}", 0.0)
     t["validation"] = tm["validate"]  # what it adds to the wall time: the part not hidden by the analyses
     t["repair"] = tm.get("repair", 0.0)
     t["export"] = tm["export"]
     t["report"] = tm.get("report_analyses", 0.0) + tm.get("report", 0.0)
     t["total"] = wall
     mca = result.mca
+    counts = {k: mca.stats.get(k) for k in ("simplices_in_pockets", "simplices_in_creases", "simplices_flipped", "simplices_uncovered")}
     return {"stages_s": t, "peak_rss_mb": _rss_mb(), "points": mca.n_points, "tetrahedra": mca.n_simplices, "delaunay": mca.delaunay,
-            "faces": len(result.mesh.faces), "printable": bool(result.printable), "alpha_multiple": mca.stats.get("multiple_of_spacing")}
+            "faces": len(result.mesh.faces), "printable": bool(result.printable), "alpha_multiple": mca.stats.get("multiple_of_spacing"),
+            "counts": counts}
 
 
 def one_qhull(path: str) -> dict:
@@ -137,6 +156,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="*", default=[50_000, 270_000])
     ap.add_argument("--pictures", action="store_true", help="also time report pictures of a 1M-face mesh")
+    ap.add_argument("--shapes", nargs="*", default=["spot"], choices=["spot", "torus"], help="sampled shapes")
+    ap.add_argument("--noise", type=float, nargs="*", default=[0.0], help="Gaussian noise, shares of the diagonal")
+    ap.add_argument("--run-pictures", action="store_true", help="time `run` with the report's pictures, as a user runs it")
     ap.add_argument("--child", nargs="+")
     args = ap.parse_args()
     if args.child:
@@ -147,10 +169,14 @@ def main() -> None:
         return
     RESULTS.mkdir(parents=True, exist_ok=True)
     inputs = [("kitten (shipped scan)", ROOT / "examples" / "kitten.xyz")]
-    for n in args.sizes:
-        path = RESULTS / f"spot_{n}.npy"
-        np.save(path, spot_points(n))
-        inputs.append((f"Spot sample {n:,}", path))
+    makers = {"spot": ("Spot", spot_points), "torus": ("torus", torus_points)}
+    for shape in args.shapes:
+        name, make = makers[shape]
+        for n in args.sizes:
+            for noise in args.noise:
+                path = RESULTS / f"{shape}_{n}_{noise:g}.npy"
+                np.save(path, _noisy(make(n), noise))
+                inputs.append((f"{name} sample {n:,}" + (f", noise {noise:.2%}" if noise else ""), path))
     try:
         import open3d  # noqa: F401
 
@@ -167,7 +193,7 @@ def main() -> None:
     for label, path in inputs:
         print(f"... {label}", file=sys.stderr)
         q = child("qhull", str(path))
-        runs = {engine: child("run", str(path), "0", engine) for engine in engines}
+        runs = {engine: child("run", str(path), "1" if args.run_pictures else "0", engine) for engine in engines}
         row = {"input": label, "qhull": q, "run": runs["qhull"], "runs": runs}
         if has_o3d:
             row["open3d"] = child("open3d", str(path), "5")
@@ -181,7 +207,7 @@ def main() -> None:
 
 
 def table(doc: dict) -> str:
-    stages = ["load", "delaunay", "radii", "alpha", "manifold", "boundary", "validation", "repair", "export", "report", "total"]
+    stages = ["load", "delaunay", "radii", "alpha", "manifold", "boundary", "fidelity", "validation", "repair", "export", "report", "total"]
     lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
              "|---|---|---|" + "---|" * len(stages) + "---|---|---|"]
     for row in doc["rows"]:
@@ -192,11 +218,16 @@ def table(doc: dict) -> str:
                 lines.append(f"| {label} | error: {r.get('error') or q.get('error')} |")
                 continue
             st = r["stages_s"]
-            after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"]
+            after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"] + st.get("fidelity", 0.0)
             lines.append(
                 f"| {label} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st[s]:.2f}" for s in stages)
                 + f" | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
             )
+    counted = [(f"{row['input']}, {e}", r["counts"]) for row in doc["rows"] for e, r in row.get("runs", {}).items() if r.get("counts")]
+    if counted:
+        lines.append("\n| input | carved in pockets | in creases | flipped | uncovered |\n|---|---|---|---|---|")
+        lines += [f"| {label} | {c['simplices_in_pockets']} | {c['simplices_in_creases']} | {c['simplices_flipped']} | {c['simplices_uncovered']} |"
+                  for label, c in counted]
     if doc.get("pictures_1m_faces"):
         p = doc["pictures_1m_faces"]
         lines.append(f"\nReport pictures (4 figures x 4 views) of a {p['faces']:,}-face mesh: {p['pictures_s']:.2f} s")
