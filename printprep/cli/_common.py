@@ -6,7 +6,7 @@ import functools
 import sys
 from collections.abc import Callable
 from enum import StrEnum
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -97,6 +97,19 @@ def cleaning_options(clean: bool, remove_outliers: bool, remove_plane: bool, lar
             raise InputError(f"--crop {crop!r}: expected six numbers separated by commas") from None
     out = {"outliers": clean or remove_outliers, "plane": clean or remove_plane, "cluster": clean or largest_cluster, "box": box}
     return out if any(out.values()) else {}
+
+
+BASE_HELP = "A cloud scanned from one side: close it with a back across the opening (a relief, a bust) instead of exit 3."
+
+# Options several commands share, declared once
+AcceptTruncated = Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)]
+AcceptSmall = Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)]
+Base = Annotated[bool, typer.Option("--base", help=BASE_HELP)]
+Clean = Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)]
+RemoveOutliers = Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")]
+RemovePlane = Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")]
+LargestCluster = Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")]
+Crop = Annotated[str | None, typer.Option("--crop", help=CROP_HELP)]
 
 
 def profile_option_help() -> str:

@@ -9,8 +9,8 @@ import typer
 
 from printprep.cli import app
 from printprep.cli._common import (
-    ACCEPT_SMALL_HELP,
-    ACCEPT_TRUNCATED_HELP,
+    AcceptSmall,
+    AcceptTruncated,
     Status,
     Units,
     handle_errors,
@@ -55,8 +55,8 @@ def validate_cmd(
     profile: Annotated[str | None, typer.Option(help=profile_option_help())] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON (schema printprep.validation/2).")] = False,
     units: Annotated[Units, typer.Option(help="Units of the file.")] = Units.mm,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
-    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
+    accept_truncated: AcceptTruncated = False,
+    accept_small: AcceptSmall = False,
 ) -> None:
     """Is the mesh printable? Every check with its count; with --profile, what that printer can print too. Exit 0 printable, 3 not."""
     part, kind = _load_mm(mesh, units, accept_truncated)
@@ -105,7 +105,7 @@ def repair_cmd(
     units: Annotated[Units, typer.Option(help="Units of the file; the output is in mm.")] = Units.mm,
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    accept_truncated: AcceptTruncated = False,
 ) -> None:
     """Repair a mesh with the least change that makes it printable; report every step."""
     check_output_path(output, inputs=[mesh])

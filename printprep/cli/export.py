@@ -11,10 +11,14 @@ import typer
 
 from printprep.cli import app
 from printprep.cli._common import (
-    ACCEPT_SMALL_HELP,
-    ACCEPT_TRUNCATED_HELP,
-    CLEAN_HELP,
-    CROP_HELP,
+    AcceptSmall,
+    AcceptTruncated,
+    Base,
+    Clean,
+    Crop,
+    LargestCluster,
+    RemoveOutliers,
+    RemovePlane,
     Status,
     Units,
     cleaning_options,
@@ -23,7 +27,6 @@ from printprep.cli._common import (
     profile_option_help,
     warn,
 )
-from printprep.cli.mesh import BASE_HELP
 from printprep.errors import NotPrintable
 from printprep.export import ORIENTATIONS, not_fitting_message
 from printprep.pipeline import Job, run_job
@@ -105,14 +108,14 @@ def export(
     voxel: Annotated[float | None, typer.Option()] = None,
     thickness: Annotated[float | None, typer.Option(help="Planar clouds: plate thickness (mm).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
-    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
-    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
-    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
-    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
-    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
-    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
-    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
+    accept_truncated: AcceptTruncated = False,
+    base: Base = False,
+    accept_small: AcceptSmall = False,
+    clean: Clean = False,
+    remove_outliers: RemoveOutliers = False,
+    remove_plane: RemovePlane = False,
+    largest_cluster: LargestCluster = False,
+    crop: Crop = None,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
@@ -140,14 +143,14 @@ def run(
     thickness: Annotated[float | None, typer.Option()] = None,
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures", help="Render pictures in the report.")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
-    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
-    accept_small: Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)] = False,
-    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
-    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
-    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
-    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
-    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
+    accept_truncated: AcceptTruncated = False,
+    base: Base = False,
+    accept_small: AcceptSmall = False,
+    clean: Clean = False,
+    remove_outliers: RemoveOutliers = False,
+    remove_plane: RemovePlane = False,
+    largest_cluster: LargestCluster = False,
+    crop: Crop = None,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,

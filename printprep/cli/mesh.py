@@ -9,7 +9,20 @@ import numpy as np
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import CLEAN_HELP, CROP_HELP, Status, Units, cleaning_options, handle_errors, out, warn
+from printprep.cli._common import (
+    Base,
+    Clean,
+    Crop,
+    LargestCluster,
+    RemoveOutliers,
+    RemovePlane,
+    Status,
+    Units,
+    cleaning_options,
+    handle_errors,
+    out,
+    warn,
+)
 from printprep.errors import InputError, NotPrintable
 from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
 from printprep.mca import analyse, extract, prepare_points, uses_solid
@@ -23,9 +36,6 @@ ALPHA_HELP = (
     "auto (default: a closed solid), median (the paper), all-points, one-region, qX (a quantile, e.g. q0.9), "
     "or a radius in the cloud's units between the spectrum's minimum and maximum."
 )
-
-
-BASE_HELP = "A cloud scanned from one side: close it with a back across the opening (a relief, a bust) instead of exit 3."
 
 
 def _format_for(path: Path, fmt: str | None) -> str:
@@ -57,12 +67,12 @@ def mesh(
     fmt: Annotated[str | None, typer.Option("--format", help=f"Output format: {', '.join(WRITE_FORMATS)}.")] = None,
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
-    base: Annotated[bool, typer.Option("--base", help=BASE_HELP)] = False,
-    clean: Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)] = False,
-    remove_outliers: Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")] = False,
-    remove_plane: Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")] = False,
-    largest_cluster: Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")] = False,
-    crop: Annotated[str | None, typer.Option("--crop", help=CROP_HELP)] = None,
+    base: Base = False,
+    clean: Clean = False,
+    remove_outliers: RemoveOutliers = False,
+    remove_plane: RemovePlane = False,
+    largest_cluster: LargestCluster = False,
+    crop: Crop = None,
 ) -> None:
     """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)

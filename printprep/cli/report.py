@@ -8,7 +8,15 @@ from typing import Annotated
 import typer
 
 from printprep.cli import app
-from printprep.cli._common import ACCEPT_TRUNCATED_HELP, Status, Units, handle_errors, out, profile_option_help, warn
+from printprep.cli._common import (
+    AcceptTruncated,
+    Status,
+    Units,
+    handle_errors,
+    out,
+    profile_option_help,
+    warn,
+)
 from printprep.cli.export import _job
 from printprep.errors import InputError
 from printprep.io import output_folder
@@ -28,7 +36,7 @@ def report(
     alpha: Annotated[str, typer.Option()] = "auto",
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    accept_truncated: AcceptTruncated = False,
 ) -> None:
     """A QA report (HTML + JSON) for a part on a printer; writes no print files."""
     if output.suffix.lower() not in (".html", ".htm"):
@@ -54,7 +62,7 @@ def batch(
     units: Annotated[Units, typer.Option()] = Units.mm,
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-    accept_truncated: Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)] = False,
+    accept_truncated: AcceptTruncated = False,
 ) -> None:
     """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV."""
     from printprep.batch import run_batch
