@@ -21,14 +21,14 @@ al. 1992). The cut's solid then goes through the same
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
 
 from printprep.mca.boundary import boundary_normals, facet_area
 from printprep.mca.delaunay import Triangulation, ensure_normals
 from printprep.mca.facet_graph import Dual
 from printprep.mca.manifold_repair import VertexStar
-from printprep.mca.tangent_planes import outward_normals
+from printprep.mca.tangent_planes import neighbour_sums, outward_normals
 from printprep.mca.tuning import SEAL_ACROSS, SEAL_AREA, SEAL_SEED_AGREEMENT, SEAL_VOTE
 
 __all__ = ["oriented_normals", "cut_solid"]
@@ -44,8 +44,8 @@ def oriented_normals(tri: Triangulation) -> np.ndarray:
     assert normals is not None and tri.near is not None
     n, k = tri.near.shape
     sums = boundary_normals(tri, np.ones(tri.n_simplices, bool))  # the convex hull's faces round each point
-    turned, valid = outward_normals(tri, sums)
-    around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)) @ sums
+    around = neighbour_sums(tri, sums)
+    turned, valid = outward_normals(tri, sums, around)
     agree = np.abs(np.einsum("ij,ij->i", normals, around[:, :3])) / np.maximum(np.linalg.norm(around[:, :3], axis=1), 1e-300)
     seed = valid & (agree >= SEAL_SEED_AGREEMENT)
     sign = np.where(np.einsum("ij,ij->i", turned, normals) < 0, -1.0, 1.0)

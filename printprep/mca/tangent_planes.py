@@ -13,7 +13,7 @@ from scipy.sparse import csr_matrix
 
 from printprep.mca.delaunay import Triangulation, _by_chunks
 
-__all__ = ["noise_level", "sample_gap", "gaps_and_sides", "outward_normals", "crease_sides"]
+__all__ = ["noise_level", "neighbour_sums", "sample_gap", "gaps_and_sides", "outward_normals", "crease_sides"]
 
 
 def sample_gap(tri: Triangulation, tets: np.ndarray | None = None) -> np.ndarray:
@@ -47,17 +47,24 @@ def _gap_and_plane(coords: np.ndarray, normals: np.ndarray, flat: np.ndarray, si
     return (np.sqrt(distance.min(axis=1)), *_plane_of(coords, normals, flat, simplices, centroid, distance))
 
 
-def outward_normals(tri: Triangulation, sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def neighbour_sums(tri: Triangulation, sums: np.ndarray) -> np.ndarray:
+    """(n, 4) ``boundary_normals`` sums added up over each point's neighbours (``tri.near``)."""
+    assert tri.near is not None
+    n, k = tri.near.shape
+    return csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)) @ sums  # type: ignore[no-any-return]
+
+
+def outward_normals(tri: Triangulation, sums: np.ndarray, around: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(normals (n, 3), valid (n,)): ``tri.normals`` turned to point out of the solid whose
     ``boundary_normals`` are ``sums``.
 
     Each point's normal takes the side of the outward normals of the solid's boundary at its
     neighbours (``tri.near``): a sum over 16 points, so a fold of the boundary at one of them
     does not flip it (taking each on-surface point's own boundary normal flipped 122 of the
-    cube's 20k). Invalid: a point none of whose neighbours is on the boundary."""
-    assert tri.normals is not None and tri.near is not None
-    n, k = tri.near.shape
-    around = csr_matrix((np.ones(n * k), tri.near.ravel(), np.arange(0, n * k + 1, k)), shape=(n, n)) @ sums  # rows: the neighbours
+    cube's 20k). Invalid: a point none of whose neighbours is on the boundary. ``around``:
+    ``neighbour_sums(tri, sums)``, if already made."""
+    assert tri.normals is not None
+    around = neighbour_sums(tri, sums) if around is None else around
     side = np.einsum("ij,ij->i", tri.normals, around[:, :3])
     return tri.normals * np.where(side < 0, -1.0, 1.0)[:, None], (around[:, 3] > 0.5) & (side != 0)
 
