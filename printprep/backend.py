@@ -22,7 +22,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "one_sided_distance", "COORDINATE_LIMIT", "FILTERS"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -181,3 +181,26 @@ def alpha_wrap(mesh: Mesh, *, alpha: float, offset: float) -> Mesh:
     _guard(mesh, "alpha wrap")
     v, f = isolated("alpha wrap", _wrap, mesh.vertices, mesh.faces, alpha, offset)
     return Mesh(v, f, mesh.name)
+
+
+def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray) -> dict[str, float]:
+    import pymeshlab
+
+    ms = Mesh(v, f).to_meshset()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
+    # every vertex of the sampled mesh, and as many points again on its faces, to their nearest point on the target
+    r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=True,
+                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50))
+    ms.set_current_mesh(1)
+    ms.compute_selection_by_self_intersections_per_face()
+    out = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
+    return {**out, "target_self_intersections": int(ms.current_mesh().selected_face_number())}
+
+
+def one_sided_distance(sampled: Mesh, target: Mesh) -> dict[str, float]:
+    """How far ``sampled``'s surface lies from ``target``'s (PyMeshLab's Hausdorff distance, one-sided, exact
+    point-to-triangle), and ``target``'s self-intersecting faces: {"max", "mean", "RMS", "n_samples",
+    "target_self_intersections"}, in the meshes' units; one child process."""
+    _guard(sampled, "deviation")
+    _guard(target, "deviation")
+    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces)  # type: ignore[no-any-return]

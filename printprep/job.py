@@ -46,6 +46,10 @@ class Job:
     base: bool = False  # a cloud scanned from one side is closed across its opening (else not printable)
     accept_small: bool = False  # a part too small for the nozzle is a warning, not a fail
     cleaning: dict[str, Any] = field(default_factory=dict)  # mca.cleaning.clean_points's options for a cloud
+    smooth: bool | None = None  # clouds: smooth the points before meshing (None: if the cloud reads as noisy)
+    simplify: bool = True  # simplify the part to ``tolerance`` (or to ``max_faces``)
+    tolerance: float | None = None  # mm; None: simplify.printer_tolerance(profile)
+    max_faces: int | None = None
 
 
 @dataclass

@@ -19,13 +19,17 @@ from printprep.io import Cloud, check_complete, check_output_path, output_folder
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mca.cleaning import clean_points
+from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
 from printprep.printer import measure_walls, printer_checks
 from printprep.repair import repair
+from printprep.simplify import printer_tolerance, simplify
 from printprep.units import to_mm_factor
 from printprep.validate import Validation, open_scan_check, scan_check, start_validation
 
 __all__ = ["Job", "JobResult", "load_part", "run_job"]
+
+LENGTHS = ("noise", "noise_sampled", "spacing", "moved_mean", "moved_p99", "moved_max")  # smoothing's lengths
 
 
 def load_part(
@@ -41,9 +45,11 @@ def load_part(
     meanwhile: Callable[[], object] | None = None,
     accept_truncated: bool = False,
     cleaning: dict[str, Any] | None = None,
+    smooth: bool | None = False,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
-    ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud."""
+    ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud. ``smooth``: smooth a
+    cloud's points first (None: if it reads as noisy, ``mca.smoothing.wants_smoothing``)."""
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale {scale:g} must be a positive number")
     factor = to_mm_factor(units) * scale
@@ -60,6 +66,11 @@ def load_part(
         raw, cleaned = clean_points(cloud.points, **(cleaning or {})) if cleaning else (cloud.points, None)
         points, thin = prepare_points(raw, max_points=max_points, voxel=voxel)
         info["cleaning"] = cleaned
+        t = time.perf_counter()
+        points, sm = smoothed(points, smooth, progress)
+        info["smoothing"] = {k: v * factor if k in LENGTHS else v for k, v in sm.items()}  # lengths in mm
+        if sm["done"]:
+            timings["smooth"] = time.perf_counter() - t
         info.update(points_in_file=cloud.n_read, points=len(cloud.points), nan_rows_dropped=cloud.n_nonfinite,
                     duplicates_merged=cloud.n_duplicates, thinning=thin, bounds=cloud.bounds.tolist(),
                     organized=cloud.organized)
@@ -85,9 +96,14 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     mesh, cloud, mca, info, timings = load_part(
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
-        accept_truncated=job.accept_truncated, cleaning=job.cleaning,
+        accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth,
     )
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
+    if job.simplify:
+        t = time.perf_counter()
+        say("simplifying")
+        mesh, info["simplification"] = simplify(mesh, tolerance=job.tolerance or printer_tolerance(job.profile), max_faces=job.max_faces)
+        timings["simplify"] = time.perf_counter() - t
     t = time.perf_counter()
     say("validating")
     pending = start_validation(mesh)
@@ -204,4 +220,6 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "alpha": None if result.mca is None else {"rule": result.mca.rule, "value": result.mca.alpha, "units": result.job.units},
         "truncated_input": result.input_info.get("truncated"),
         "printer_checks": [c.to_dict() for c in result.printer],
+        "smoothing": result.input_info.get("smoothing"),
+        "simplification": result.input_info.get("simplification"),
     }

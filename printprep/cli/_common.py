@@ -110,6 +110,15 @@ RemoveOutliers = Annotated[bool, typer.Option("--remove-outliers", help="Before 
 RemovePlane = Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")]
 LargestCluster = Annotated[bool, typer.Option("--largest-cluster", help="Before meshing: keep only the largest piece of the cloud.")]
 Crop = Annotated[str | None, typer.Option("--crop", help=CROP_HELP)]
+SMOOTH_HELP = ("Clouds: move each point onto a smooth surface fitted to its neighbours before meshing, edges kept (for noisy "
+               "scans; the paper's interpolation keeps the noise). run/export/batch: on when the cloud's noise is measured "
+               "above 0.05 point spacings, unless --smooth or --no-smooth says otherwise.")
+Smooth = Annotated[bool | None, typer.Option("--smooth/--no-smooth", help=SMOOTH_HELP)]
+Tolerance = Annotated[float | None, typer.Option("--tolerance", metavar="MM", help=(
+    "Simplify the surface, moving it by at most this much (mm, measured afterwards). run/export/batch default: a tenth of "
+    "the smaller of the profile's layer height and nozzle."))]
+MaxFaces = Annotated[int | None, typer.Option("--max-faces", metavar="N", help="Simplify to at most N faces (wins over --tolerance; the deviation is stated).")]
+NoSimplify = Annotated[bool, typer.Option("--no-simplify", help="run/export/batch: write every face (no simplification).")]
 
 
 def profile_option_help() -> str:

@@ -17,9 +17,13 @@ from printprep.cli._common import (
     Clean,
     Crop,
     LargestCluster,
+    MaxFaces,
+    NoSimplify,
     RemoveOutliers,
     RemovePlane,
+    Smooth,
     Status,
+    Tolerance,
     Units,
     cleaning_options,
     handle_errors,
@@ -71,6 +75,14 @@ def _summary(result: object) -> None:
               f"volume {m['volume_mm3'] / 1000:.4g} cm^3, {m['faces']} faces, {m['shells']} shell(s)")
     if r.mca is not None:  # type: ignore[attr-defined]
         out.print(f"meshed    alpha {r.mca.alpha:.4g} ({r.mca.rule}) from {r.mca.n_points} points")  # type: ignore[attr-defined]
+    sm, simp = r.input_info.get("smoothing") or {}, r.input_info.get("simplification") or {}  # type: ignore[attr-defined]
+    if sm.get("done"):
+        out.print(f"smoothed  noise {sm['noise']:.3g} mm; points moved {sm['moved_mean']:.3g} mm on average, at most {sm['moved_max']:.3g} mm")
+    if simp.get("done"):
+        tol = f" (tolerance {simp['tolerance']:.3g} mm)" if simp["tolerance"] else ""
+        out.print(f"simplified {simp['faces_before']} -> {simp['faces_after']} faces, the surface moved {simp['deviation_max']:.3g} mm at most{tol}")
+    elif simp.get("why") and simp["why"] != "nothing asked":
+        out.print(f"simplified no: {simp['why']}")
     if r.repair is not None and r.repair.steps:  # type: ignore[attr-defined]
         out.print(f"repaired  {', '.join(s.name for s in r.repair.steps)}")  # type: ignore[attr-defined]
     for c in r.printer:  # type: ignore[attr-defined]
@@ -116,11 +128,16 @@ def export(
     remove_plane: RemovePlane = False,
     largest_cluster: LargestCluster = False,
     crop: Crop = None,
+    smooth: Smooth = None,
+    tolerance: Tolerance = None,
+    max_faces: MaxFaces = None,
+    no_simplify: NoSimplify = False,
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
                accept_truncated=accept_truncated, base=base, accept_small=accept_small,
-               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop))
+               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop),
+               smooth=smooth, tolerance=tolerance, max_faces=max_faces, simplify=not no_simplify)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)
@@ -151,11 +168,16 @@ def run(
     remove_plane: RemovePlane = False,
     largest_cluster: LargestCluster = False,
     crop: Crop = None,
+    smooth: Smooth = None,
+    tolerance: Tolerance = None,
+    max_faces: MaxFaces = None,
+    no_simplify: NoSimplify = False,
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
                accept_truncated=accept_truncated, base=base, accept_small=accept_small,
-               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop))
+               cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop),
+               smooth=smooth, tolerance=tolerance, max_faces=max_faces, simplify=not no_simplify)
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     _summary(result)

@@ -10,13 +10,16 @@ import typer
 
 from printprep.cli import app
 from printprep.cli._common import (
+    SMOOTH_HELP,
     Base,
     Clean,
     Crop,
     LargestCluster,
+    MaxFaces,
     RemoveOutliers,
     RemovePlane,
     Status,
+    Tolerance,
     Units,
     cleaning_options,
     handle_errors,
@@ -28,7 +31,9 @@ from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mes
 from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.cleaning import clean_points
 from printprep.mca.delaunay import ENGINE_NAMES
+from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
+from printprep.simplify import simplify
 from printprep.units import to_mm_factor
 from printprep.validate import open_scan_check, scan_check, validate
 
@@ -73,6 +78,9 @@ def mesh(
     remove_plane: RemovePlane = False,
     largest_cluster: LargestCluster = False,
     crop: Crop = None,
+    smooth: Annotated[bool, typer.Option("--smooth", help=SMOOTH_HELP)] = False,
+    tolerance: Tolerance = None,
+    max_faces: MaxFaces = None,
 ) -> None:
     """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
@@ -83,10 +91,15 @@ def mesh(
     points, thin = prepare_points(raw, max_points=max_points, voxel=voxel)
     factor = to_mm_factor(units.value)
     with Status(quiet) as status:
+        points, smoothing = smoothed(points, smooth, status)
         an = analyse(points, progress=status, carving=uses_solid(alpha, solid), alpha=alpha)
         res = extract(an, alpha=alpha, solid=solid, hole_threshold=hole_threshold, region_threshold=region_threshold,
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
+        simplified: dict = {}
+        if tolerance is not None or max_faces is not None:
+            status("simplifying")
+            part, simplified = simplify(part, tolerance=tolerance, max_faces=max_faces)
         status("checking the result")
         val = validate(part)
         if "fidelity" in res.stats:
@@ -119,6 +132,14 @@ def mesh(
             out.print(f"scan      {fid['points'] - fid['points_off']} of {fid['points']} points within {fid['tolerance'] * factor:.3g} mm "
                       f"of the surface; {fid['unscanned_share']:.1%} of the surface ({fid['unscanned_area'] * factor**2:.4g} mm^2) "
                       "spans what was not scanned")
+    if smoothing["done"]:
+        out.print(f"smoothed  noise {smoothing['noise'] * factor:.3g} mm; points moved {smoothing['moved_mean'] * factor:.3g} mm on average, "
+                  f"at most {smoothing['moved_max'] * factor:.3g} mm")
+    if simplified.get("done"):
+        out.print(f"simplified {simplified['faces_before']} -> {simplified['faces_after']} faces; the surface moved {simplified['deviation_max']:.3g} mm at most"
+                  + ("" if simplified["within_tolerance"] else f", more than --tolerance {tolerance:g}"))
+    elif simplified:
+        out.print(f"simplified no: {simplified['why']}")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")
     out.print(f"printable {'yes' if val.printable else 'no: ' + ', '.join(ch.name for ch in val.failed)}")
     out.print(f"wrote     {output} ({kind})")

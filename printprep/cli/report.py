@@ -43,7 +43,7 @@ def report(
         raise InputError(f"{output}: the report is an .html file")
     job = _job(input_, profile, output.parent if str(output.parent) else Path("."), units, scale, alpha, orient, False,
                None, None, None, export=False, pictures=pictures, reference_cloud=cloud, report_path=output,
-               accept_truncated=accept_truncated)
+               accept_truncated=accept_truncated, simplify=False, smooth=False)  # the report is of the file as it is
     with Status(quiet) as status:
         result = run_job(job, progress=status)
     out.print(f"verdict   {result.verdict}")

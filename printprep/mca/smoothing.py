@@ -1,0 +1,153 @@
+"""Before meshing, noisy clouds: each point moved onto a smooth surface fitted to its neighbours.
+
+The MCA interpolates its points, so a scanner's noise becomes a crumpled skin. ``smooth_points`` is
+jet smoothing (Cazals and Pouget 2003; CGAL's ``jet_smooth_point_set``) made edge-aware: each point
+is projected onto the quadric height field that best fits its SMOOTH_NEIGHBOURS nearest points in the
+frame of its tangent plane, and a neighbour counts in the fit by how close its normal is to the point's
+(weight exp(-((1 - |cos|) / (1 - cos SMOOTH_ANGLE))^2), the normals first filtered the same way), so
+the faces on the far side of an edge or of an engraved letter's wall do not round it off. Measured
+against the truth on noisy samples of other shapes (benchmarks/smoothing.py): an unweighted fit left
+the 20 mm cube's points at 0.60 sigma from its surface at 100k points; the weighted one at 0.36.
+
+Smoothing the points, rather than the mesh afterwards, was chosen by measurement: Taubin smoothing
+(trimesh) and PyMeshLab's two-step smoothing of the MCA's mesh of a noisy 100k Spot left the surface
+1.7 and 1.5 sigma from the truth on average (the raw mesh: 0.72), while the smoothed points gave 0.46
+with k = 16; and the MCA then has fewer creases and flips to undo.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from printprep.mca.delaunay import median_spacing
+from printprep.mca.tuning import NOISY, NORMAL_NEIGHBOURS, SMOOTH_ANGLE, SMOOTH_CLAMP, SMOOTH_MIN_POINTS, SMOOTH_NEIGHBOURS
+
+__all__ = ["smooth_points", "measured_noise", "smoothed"]
+
+CHUNK = 20_000  # points per block: the (block, k, 6) design matrices stay under 50 MB
+
+
+def _frames(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.where(np.abs(normal[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(normal, u)
+
+
+def _weights(normals: np.ndarray, normal: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the similarity weight of each neighbour's normal to the point's, the cosines)."""
+    dot = np.einsum("nkj,nj->nk", normals, normal)
+    return np.exp(-(((1.0 - np.abs(dot)) / (1.0 - np.cos(np.radians(angle)))) ** 2)), dot
+
+
+def _fit(
+    centre: np.ndarray, around: np.ndarray, normal: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(height above each point (m, 3), along its normal, of the quadric fitted to its neighbours (m, k, 3),
+    the weighted residual spread)."""
+    u, v = _frames(normal)
+    q = around - centre[:, None, :]
+    x, y, z = (np.einsum("nkj,nj->nk", q, axis) for axis in (u, v, normal))
+    basis = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=2)
+    weighted = basis * weight[..., None]
+    gram = np.matmul(weighted.transpose(0, 2, 1), basis) + 1e-12 * np.eye(6)
+    coef = np.linalg.solve(gram, np.matmul(weighted.transpose(0, 2, 1), z[..., None]))[..., 0]
+    residual = z - np.matmul(basis, coef[..., None])[..., 0]
+    dof = np.maximum(weight.sum(axis=1) - 6.0, 1.0)
+    return coef[:, 5], np.sqrt((weight * residual**2).sum(axis=1) / dof)
+
+
+def smooth_points(
+    points: np.ndarray, *, neighbours: int = SMOOTH_NEIGHBOURS, angle: float = SMOOTH_ANGLE, progress: Any = None
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """(the points moved onto their fitted surfaces, what was done: the noise measured and how far points moved,
+    in the cloud's units). Block by block, two blocks at a time (NumPy releases the GIL)."""
+    n = len(points)
+    k = min(neighbours, n)
+    kn = min(NORMAL_NEIGHBOURS, k)
+    centre = points.mean(axis=0)
+    p = np.asarray(points, float) - centre
+    if progress:
+        progress(f"smoothing {n} points: neighbours")
+    tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
+    near = tree.query(p, k=k, workers=-1)[1].astype(np.int32)
+    del tree
+    normal = np.empty_like(p)
+    filtered = np.empty_like(p)
+    shift = np.empty(n)
+    spread = np.empty(n)
+
+    def normals(b: slice) -> None:  # PCA of the nearest NORMAL_NEIGHBOURS
+        q = p[near[b, :kn]]
+        q -= q.mean(axis=1, keepdims=True)
+        normal[b] = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))[1][:, :, 0]
+
+    def filter_normals(b: slice) -> None:  # averaged over similar neighbours only (edges stay sharp)
+        nn = normal[near[b, :kn]]
+        w, dot = _weights(nn, normal[b], angle)
+        s = ((w * np.sign(dot))[..., None] * nn).sum(axis=1)
+        filtered[b] = s / np.linalg.norm(s, axis=1, keepdims=True)
+
+    def fit(b: slice) -> None:
+        w, _ = _weights(filtered[near[b]], filtered[b], angle)
+        shift[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w)
+
+    blocks = [slice(i, i + CHUNK) for i in range(0, n, CHUNK)]
+    with ThreadPoolExecutor(2) as pool:
+        for what, step in (("normals", normals), ("normals filtered", filter_normals), ("fitting", fit)):
+            if progress:
+                progress(f"smoothing {n} points: {what}")
+            list(pool.map(step, blocks))
+    noise = float(np.median(spread))
+    clamped = int((np.abs(shift) > SMOOTH_CLAMP * noise).sum())
+    shift = np.clip(shift, -SMOOTH_CLAMP * noise, SMOOTH_CLAMP * noise)  # a larger move is a feature the fit missed, not noise
+    moved = np.abs(shift)
+    info = {
+        "method": "edge-aware jet (quadric) projection",
+        "neighbours": k,
+        "angle_deg": angle,
+        "noise": noise,
+        "points_clamped": clamped,
+        "moved_mean": float(moved.mean()),
+        "moved_p99": float(np.percentile(moved, 99)),
+        "moved_max": float(moved.max()),
+    }
+    return p + shift[:, None] * filtered + centre, info
+
+
+def measured_noise(points: np.ndarray, sample: int = 20_000, seed: int = 0) -> float:
+    """The cloud's noise in its units, as ``smooth_points`` measures it, from a sample of its points."""
+    n = len(points)
+    pick = np.random.default_rng(seed).choice(n, min(sample, n), replace=False)
+    tree = cKDTree(points)
+    k = min(NORMAL_NEIGHBOURS, n)
+    _, nb = tree.query(points[pick], k=k, workers=-1)
+    c = points[nb] - points[nb].mean(axis=1, keepdims=True)
+    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", c, c))[1][:, :, 0]
+    _, spread = _fit(points[pick], points[nb], normal, np.ones((len(pick), k)))
+    return float(np.median(spread))
+
+
+def smoothed(points: np.ndarray, smooth: bool | None, progress: Any = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """(the points, smoothed when ``smooth`` is True, or None and the cloud's noise is above NOISY spacings; what was
+    done). Lengths in the cloud's units."""
+    if smooth is False or len(points) <= NORMAL_NEIGHBOURS:
+        return points, {"done": False, "asked": smooth}
+    if smooth is None and len(points) < SMOOTH_MIN_POINTS:
+        return points, {"done": False, "asked": None, "why": f"{len(points)} points: too sparse to tell noise from shape"}
+    spacing = median_spacing(points)
+    noise = measured_noise(points)
+    if smooth is None and noise <= NOISY * spacing:
+        return points, {
+            "done": False,
+            "asked": None,
+            "noise": noise,
+            "spacing": spacing,
+            "why": f"noise {noise / spacing:.3f} spacings: clean",
+        }
+    out, info = smooth_points(points, progress=progress)
+    return out, {"done": True, "asked": smooth, "spacing": spacing, "noise_sampled": noise, **info}
