@@ -5,6 +5,7 @@ and is the only place that says which runs beside which on the second core):
 
 =====================  ==============================================================================
 points.py              the cloud's checks and thinning (``--max-points``, ``--voxel``)
+smoothing.py           before meshing, noisy clouds: each point onto a quadric fitted to its neighbours (``--smooth``)
 delaunay.py            steps 1-2: planarity, the Delaunay triangulation (Qhull or TetGen), circumradii
 alpha.py               step 3: the spectrum of radii and the rules that choose alpha from it
 facet_graph.py         the facets as a graph, and each simplex's widest passage to the outside

@@ -1,0 +1,152 @@
+"""Smoothing a noisy cloud before meshing and simplifying the part for the slicer."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from printprep.errors import InputError
+from printprep.mca.smoothing import measured_noise, smooth_points, smoothed
+from printprep.mesh import Mesh
+from printprep.simplify import printer_tolerance, simplify
+
+from conftest import invoke
+
+
+def _sphere(n: int, radius: float = 10.0, noise: float = 0.0, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    pts = radius * v / np.linalg.norm(v, axis=1, keepdims=True)
+    return pts + rng.normal(scale=noise, size=pts.shape)
+
+
+def _box(n: int, noise: float, seed: int = 0) -> tuple[np.ndarray, trimesh.Trimesh]:
+    box = trimesh.creation.box((20.0, 20.0, 20.0))
+    pts, _ = trimesh.sample.sample_surface(box, n, seed=seed)
+    return pts + np.random.default_rng(seed + 1).normal(scale=noise, size=pts.shape), box
+
+
+def test_smoothing_takes_the_noise_out_of_a_sphere() -> None:
+    sigma = 0.02
+    pts = _sphere(30_000, noise=sigma)
+    out, info = smooth_points(pts)
+    before = np.abs(np.linalg.norm(pts, axis=1) - 10.0).mean()
+    after = np.abs(np.linalg.norm(out, axis=1) - 10.0).mean()
+    assert before == pytest.approx(0.8 * sigma, rel=0.1)  # the mean of |N(0, sigma)|
+    assert after < 0.4 * sigma
+    assert info["noise"] == pytest.approx(sigma, rel=0.25)  # the noise is measured, not assumed
+    assert info["moved_max"] <= 3.0 * info["noise"] + 1e-12  # clamped
+
+
+def test_smoothing_keeps_the_edges_of_a_box() -> None:
+    """Points near the box's edges and corners move to the faces, not onto a rounded edge."""
+    pts, box = _box(60_000, noise=0.01)
+    out, _ = smooth_points(pts)
+    near_edge = (np.abs(pts) > 9.5).sum(axis=1) >= 2  # within 0.5 mm of two faces
+    assert near_edge.sum() > 500
+    raw = np.abs(trimesh.proximity.signed_distance(box, pts[near_edge][:3000])).mean()
+    kept = np.abs(trimesh.proximity.signed_distance(box, out[near_edge][:3000])).mean()
+    assert kept < raw
+
+
+def test_auto_smoothing_reads_the_noise() -> None:
+    clean = _sphere(25_000)
+    noisy = _sphere(25_000, noise=0.05)
+    assert measured_noise(clean) < measured_noise(noisy) / 5
+    same, info = smoothed(clean, None)
+    assert same is clean and not info["done"] and "clean" in info["why"]
+    moved, info = smoothed(noisy, None)
+    assert info["done"] and not np.array_equal(moved, noisy)
+    sparse, info = smoothed(noisy[:2000], None)
+    assert not info["done"] and "sparse" in info["why"]
+    forced, info = smoothed(noisy[:2000], True)
+    assert info["done"]
+    assert smoothed(noisy, False)[0] is noisy
+
+
+def _fine_sphere() -> Mesh:
+    tm = trimesh.creation.icosphere(subdivisions=5, radius=10.0)  # 20480 faces
+    return Mesh(np.asarray(tm.vertices), np.asarray(tm.faces), "sphere")
+
+
+def test_simplify_within_a_tolerance_measures_what_it_moved() -> None:
+    mesh = _fine_sphere()
+    out, info = simplify(mesh, tolerance=0.02)
+    assert info["done"] and info["within_tolerance"], info
+    assert len(out.faces) < 0.6 * len(mesh.faces)  # 10,844 of 20,480: the sphere is finely tessellated (sag 0.0015 mm)
+    assert info["faces_after"] == len(out.faces) and info["faces_before"] == len(mesh.faces)
+    assert 0 < info["deviation_max"] <= 0.02
+    assert out.to_manifold()[1] == "NoError"
+    assert abs(out.volume / mesh.volume - 1) < 0.01
+    # the measured deviation is the true one: every vertex of the full mesh is that close to the simplified one
+    _, d, _ = trimesh.proximity.closest_point(out.to_trimesh(), mesh.vertices[::7])
+    assert d.max() <= info["deviation_max"] + 1e-6
+
+
+def test_simplify_to_a_face_count_states_the_deviation() -> None:
+    mesh = _fine_sphere()
+    out, info = simplify(mesh, max_faces=2000)
+    assert len(out.faces) <= 2000 and info["done"]
+    assert info["deviation_max"] > 0
+
+
+def test_simplify_leaves_what_it_cannot_simplify(monkeypatch) -> None:
+    tm = trimesh.creation.box()
+    opened = Mesh(np.asarray(tm.vertices), np.asarray(tm.faces)[:-1])
+    same, info = simplify(opened, tolerance=0.1)
+    assert same is opened and not info["done"] and "manifold3d" in info["why"]
+    import printprep.simplify as mod
+
+    real = mod.one_sided_distance
+    monkeypatch.setattr(mod, "one_sided_distance", lambda a, b: {**real(a, b), "target_self_intersections": 3})
+    mesh = _fine_sphere()
+    same, info = simplify(mesh, tolerance=0.02)
+    assert same is mesh and not info["done"] and "crossed itself at 3 faces" in info["why"]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="--tolerance"):
+            simplify(mesh, tolerance=bad)
+    with pytest.raises(InputError, match="--max-faces"):
+        simplify(mesh, max_faces=2)
+
+
+def test_printer_tolerance_is_a_tenth_of_the_finest_line() -> None:
+    from printprep.profiles import load_profile
+
+    prof = load_profile("generic-fff")
+    assert printer_tolerance(prof) == pytest.approx(0.1 * min(prof.default_layer_height_mm, prof.nozzle_mm))
+
+
+def test_run_simplifies_by_default_and_says_so(runner, tmp_path) -> None:
+    part = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=5, radius=10.0).export(part)
+    result = invoke(runner, "run", part, "-o", tmp_path / "a", "--no-pictures")
+    assert result.exit_code == 0, result.stderr
+    assert "simplified 20480 ->" in result.stdout
+    side = json.loads((tmp_path / "a" / "ball.json").read_text())
+    simp = side["simplification"]
+    assert simp["done"] and simp["tolerance"] == pytest.approx(0.02) and simp["faces_after"] < 20480
+    assert Mesh.from_trimesh(trimesh.load(tmp_path / "a" / "ball.stl")).faces.shape[0] == simp["faces_after"]
+    report = json.loads((tmp_path / "a" / "ball.report.json").read_text())
+    assert report["input"]["simplification"]["deviation_max"] == simp["deviation_max"]
+    kept = invoke(runner, "run", part, "-o", tmp_path / "b", "--no-pictures", "--no-simplify")
+    assert kept.exit_code == 0 and "simplified" not in kept.stdout
+    assert json.loads((tmp_path / "b" / "ball.json").read_text())["simplification"] is None
+
+
+def test_mesh_smooth_and_tolerance(runner, tmp_path) -> None:
+    cloud = tmp_path / "ball.xyz"
+    np.savetxt(cloud, _sphere(25_000, noise=0.03, seed=3))
+    plain = invoke(runner, "mesh", cloud, "-o", tmp_path / "plain.stl")
+    assert plain.exit_code == 0 and "smoothed" not in plain.stdout  # the paper's interpolation, as before
+    result = invoke(runner, "mesh", cloud, "-o", tmp_path / "smooth.stl", "--smooth", "--tolerance", "0.05")
+    assert result.exit_code == 0, result.stderr
+    assert "smoothed  noise" in result.stdout and "printable yes" in result.stdout
+    rough = trimesh.load(tmp_path / "plain.stl")
+    smooth = trimesh.load(tmp_path / "smooth.stl")
+    truth = 4 * np.pi * 10.0**2
+    assert abs(smooth.area / truth - 1) < abs(rough.area / truth - 1)
+    assert smooth.is_watertight
+    assert "simplified" in result.stdout
