@@ -1,12 +1,17 @@
 """printprep: from a 3D scan to a part that prints.
 
-Data flow: ``read_cloud`` -> ``mca.mesh_cloud`` -> ``repair`` -> ``validate`` ->
-``export`` (per printer profile) -> report.
+Data flow: ``read_cloud`` -> (``mca.smoothing``) -> ``mca.mesh_cloud`` -> ``simplify`` -> ``repair`` ->
+``validate`` -> ``export`` (per printer profile) -> report.
 """
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("printprep")  # pyproject.toml's, the one place it is written
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "unknown"
 
 from printprep.errors import BackendError, InputError, NotPrintable, PrintprepError
 from printprep.io import Cloud, read_cloud, read_mesh, write_mesh

@@ -23,7 +23,7 @@ from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
 from printprep.printer import measure_walls, printer_checks
 from printprep.repair import repair
-from printprep.simplify import printer_tolerance, simplify
+from printprep.simplify import DEFAULT_ABOVE, printer_tolerance, simplify
 from printprep.units import to_mm_factor
 from printprep.validate import Validation, open_scan_check, scan_check, start_validation
 
@@ -102,7 +102,8 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     if job.simplify:
         t = time.perf_counter()
         say("simplifying")
-        mesh, info["simplification"] = simplify(mesh, tolerance=job.tolerance or printer_tolerance(job.profile), max_faces=job.max_faces)
+        mesh, info["simplification"] = simplify(mesh, tolerance=job.tolerance or printer_tolerance(job.profile), max_faces=job.max_faces,
+                                                above=DEFAULT_ABOVE if job.tolerance is None else 0)
         timings["simplify"] = time.perf_counter() - t
     t = time.perf_counter()
     say("validating")

@@ -29,10 +29,11 @@ from printprep.backend import one_sided_distance
 from printprep.errors import InputError
 from printprep.mesh import Mesh
 
-__all__ = ["simplify", "printer_tolerance", "SAFETY"]
+__all__ = ["simplify", "printer_tolerance", "SAFETY", "DEFAULT_ABOVE"]
 
 SAFETY = 0.5  # manifold3d is asked for this share of the tolerance (noisy Spot and torus 270k: at 1.0, 0.0263 and 0.0226 mm for 0.02)
 PRINTER_SHARE = 0.1  # the default tolerance: this share of the smaller of the layer height and the nozzle
+DEFAULT_ABOVE = 50_000  # ``run``'s default leaves a part of no more faces than this as it is
 GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has few enough faces
 
 
@@ -42,11 +43,12 @@ def printer_tolerance(profile: Any) -> float:
 
 
 def simplify(
-    mesh: Mesh, *, tolerance: float | None = None, max_faces: int | None = None
+    mesh: Mesh, *, tolerance: float | None = None, max_faces: int | None = None, above: int = 0
 ) -> tuple[Mesh, dict[str, Any]]:
     """(the simplified mesh, what was done). ``tolerance`` in the mesh's units: how far the simplified surface may
     lie from every point of the full-resolution one; ``max_faces``: at most this many faces (this wins over the
-    tolerance, and the deviation it costs is stated). A mesh manifold3d does not take as a solid is returned as it is."""
+    tolerance, and the deviation it costs is stated); ``above``: a mesh of no more faces than this is left as it is.
+    A mesh manifold3d does not take as a solid is returned as it is."""
     if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
         raise InputError(f"--tolerance {tolerance:g} must be a positive length")
     if max_faces is not None and max_faces < 4:
@@ -54,6 +56,8 @@ def simplify(
     info: dict[str, Any] = {"faces_before": len(mesh.faces), "tolerance": tolerance, "max_faces": max_faces}
     if tolerance is None and (max_faces is None or len(mesh.faces) <= max_faces):
         return mesh, {**info, "done": False, "why": "nothing asked"}
+    if len(mesh.faces) <= above and (max_faces is None or len(mesh.faces) <= max_faces):
+        return mesh, {**info, "done": False, "why": f"{len(mesh.faces)} faces: few enough for a slicer as they are"}
     solid, status = mesh.to_manifold()
     if solid is None:
         return mesh, {**info, "done": False, "why": f"not a closed solid for manifold3d ({status})"}

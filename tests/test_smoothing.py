@@ -121,19 +121,27 @@ def test_printer_tolerance_is_a_tenth_of_the_finest_line() -> None:
 
 def test_run_simplifies_by_default_and_says_so(runner, tmp_path) -> None:
     part = tmp_path / "ball.stl"
-    trimesh.creation.icosphere(subdivisions=5, radius=10.0).export(part)
+    trimesh.creation.icosphere(subdivisions=6, radius=10.0).export(part)  # 81,920 faces
     result = invoke(runner, "run", part, "-o", tmp_path / "a", "--no-pictures")
     assert result.exit_code == 0, result.stderr
-    assert "simplified 20480 ->" in result.stdout
+    assert "simplified 81920 ->" in result.stdout
     side = json.loads((tmp_path / "a" / "ball.json").read_text())
     simp = side["simplification"]
-    assert simp["done"] and simp["tolerance"] == pytest.approx(0.02) and simp["faces_after"] < 20480
+    assert simp["done"] and simp["tolerance"] == pytest.approx(0.02) and simp["faces_after"] < 81920
+    assert simp["within_tolerance"] and simp["deviation_max"] <= 0.02
     assert Mesh.from_trimesh(trimesh.load(tmp_path / "a" / "ball.stl")).faces.shape[0] == simp["faces_after"]
     report = json.loads((tmp_path / "a" / "ball.report.json").read_text())
     assert report["input"]["simplification"]["deviation_max"] == simp["deviation_max"]
     kept = invoke(runner, "run", part, "-o", tmp_path / "b", "--no-pictures", "--no-simplify")
     assert kept.exit_code == 0 and "simplified" not in kept.stdout
     assert json.loads((tmp_path / "b" / "ball.json").read_text())["simplification"] is None
+    small = tmp_path / "small.stl"
+    trimesh.creation.icosphere(subdivisions=4, radius=10.0).export(small)  # 5,120 faces: left alone by default
+    few = invoke(runner, "run", small, "-o", tmp_path / "c", "--no-pictures")
+    assert few.exit_code == 0 and "simplified" not in few.stdout
+    assert "few enough" in json.loads((tmp_path / "c" / "small.json").read_text())["simplification"]["why"]
+    asked = invoke(runner, "run", small, "-o", tmp_path / "d", "--no-pictures", "--tolerance", "0.05")
+    assert asked.exit_code == 0 and "simplified 5120 ->" in asked.stdout
 
 
 def test_mesh_smooth_and_tolerance(runner, tmp_path) -> None:
@@ -150,3 +158,13 @@ def test_mesh_smooth_and_tolerance(runner, tmp_path) -> None:
     assert abs(smooth.area / truth - 1) < abs(rough.area / truth - 1)
     assert smooth.is_watertight
     assert "simplified" in result.stdout
+
+
+def test_the_version_is_the_package_metadata() -> None:
+    import tomllib
+    from pathlib import Path
+
+    import printprep
+
+    declared = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
+    assert printprep.__version__ == declared

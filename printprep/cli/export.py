@@ -81,7 +81,7 @@ def _summary(result: object) -> None:
     if simp.get("done"):
         tol = f" (tolerance {simp['tolerance']:.3g} mm)" if simp["tolerance"] else ""
         out.print(f"simplified {simp['faces_before']} -> {simp['faces_after']} faces, the surface moved {simp['deviation_max']:.3g} mm at most{tol}")
-    elif simp.get("why") and simp["why"] != "nothing asked":
+    elif "faces_tried" in simp or "manifold3d" in simp.get("why", ""):  # asked for and not done
         out.print(f"simplified no: {simp['why']}")
     if r.repair is not None and r.repair.steps:  # type: ignore[attr-defined]
         out.print(f"repaired  {', '.join(s.name for s in r.repair.steps)}")  # type: ignore[attr-defined]

@@ -24,7 +24,14 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from printprep.mca.delaunay import median_spacing
-from printprep.mca.tuning import NOISY, NORMAL_NEIGHBOURS, SMOOTH_ANGLE, SMOOTH_CLAMP, SMOOTH_MIN_POINTS, SMOOTH_NEIGHBOURS
+from printprep.mca.tuning import (
+    NOISY,
+    NORMAL_NEIGHBOURS,
+    SMOOTH_ANGLE,
+    SMOOTH_CLAMP,
+    SMOOTH_MIN_POINTS,
+    SMOOTH_NEIGHBOURS,
+)
 
 __all__ = ["smooth_points", "measured_noise", "smoothed"]
 

@@ -130,16 +130,16 @@ def render_html(r: dict[str, Any], embedded: dict[str, str]) -> str:
     i = r["input"]
     sm, simp = i.get("smoothing") or {}, i.get("simplification") or {}
     if sm or simp:
-        rows = []
+        finish: list[tuple[str, Any]] = []
         if sm:
-            rows.append(("smoothed", f"yes: noise {_num(sm['noise'])} mm; points moved {_num(sm['moved_mean'])} mm on average, "
+            finish.append(("smoothed", f"yes: noise {_num(sm['noise'])} mm; points moved {_num(sm['moved_mean'])} mm on average, "
                                      f"at most {_num(sm['moved_max'])} mm" if sm["done"] else f"no ({sm.get('why') or 'not asked'})"))
         if simp:
-            rows.append(("simplified", f"{simp['faces_before']} -> {simp['faces_after']} faces; the full-resolution surface is within "
+            finish.append(("simplified", f"{simp['faces_before']} -> {simp['faces_after']} faces; the full-resolution surface is within "
                                        f"{_num(simp['deviation_max'])} mm of the written one (tolerance {_num(simp['tolerance'])} mm)"
                          if simp["done"] else f"no ({simp['why']})"))
         parts.append("<h2>Surface: smoothing and simplification</h2>")
-        parts.append(_table(rows))
+        parts.append(_table(finish))
     parts.append("<h2>Input</h2>")
     parts.append(_table([(k, val) for k, val in i.items() if not isinstance(val, dict)] + [(f"thinning {k}", val) for k, val in (i.get("thinning") or {}).items()]))
     parts.append("<h2>Provenance</h2>")
