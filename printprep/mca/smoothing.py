@@ -45,6 +45,12 @@ def _frames(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(normal, u)
 
 
+def _pca_normals(around: np.ndarray) -> np.ndarray:
+    """The direction of least spread of each point's neighbours (m, k, 3): unit, unoriented."""
+    q = around - around.mean(axis=1, keepdims=True)
+    return np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))[1][:, :, 0]  # type: ignore[no-any-return]
+
+
 def _weights(normals: np.ndarray, normal: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
     """(the similarity weight of each neighbour's normal to the point's, the cosines)."""
     dot = np.einsum("nkj,nj->nk", normals, normal)
@@ -89,9 +95,7 @@ def smooth_points(
     spread = np.empty(n)
 
     def normals(b: slice) -> None:  # PCA of the nearest NORMAL_NEIGHBOURS
-        q = p[near[b, :kn]]
-        q -= q.mean(axis=1, keepdims=True)
-        normal[b] = np.linalg.eigh(np.einsum("nki,nkj->nij", q, q))[1][:, :, 0]
+        normal[b] = _pca_normals(p[near[b, :kn]])
 
     def filter_normals(b: slice) -> None:  # averaged over similar neighbours only (edges stay sharp)
         nn = normal[near[b, :kn]]
@@ -133,8 +137,7 @@ def measured_noise(points: np.ndarray, sample: int = 20_000, seed: int = 0) -> f
     tree = cKDTree(points)
     k = min(NORMAL_NEIGHBOURS, n)
     _, nb = tree.query(points[pick], k=k, workers=-1)
-    c = points[nb] - points[nb].mean(axis=1, keepdims=True)
-    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", c, c))[1][:, :, 0]
+    normal = _pca_normals(points[nb])
     _, spread = _fit(points[pick], points[nb], normal, np.ones((len(pick), k)))
     return float(np.median(spread))
 
