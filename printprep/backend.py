@@ -1,4 +1,4 @@
-"""Every PyMeshLab call lives here, each run in a forked child process.
+"""Every PyMeshLab call (and libigl's CGAL arrangement) lives here, each run in a forked child process.
 
 PyMeshLab filters can take the whole process down on unexpected input (its alpha
 wrap segfaults on a mesh with no faces). A child that dies becomes a BackendError
@@ -22,7 +22,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "one_sided_distance", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "one_sided_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -61,9 +61,9 @@ def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
 class Pending:
     """A call running in a forked child; ``result()`` waits for it."""
 
-    def __init__(self, step: str, func: Callable[..., Any], *args: Any) -> None:
+    def __init__(self, step: str, func: Callable[..., Any], *args: Any, library: str = "PyMeshLab") -> None:
         ctx = mp.get_context("fork")
-        self.step = step
+        self.step, self.library = step, library
         self._conn, child = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=_child, args=(child, func, args), daemon=True)
         self._proc.start()
@@ -86,10 +86,10 @@ class Pending:
         if data is None:
             code = proc.exitcode
             how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
-            raise BackendError(f"{self.step} crashed inside PyMeshLab ({how}); the input files are untouched")
+            raise BackendError(f"{self.step} crashed inside {self.library} ({how}); the input files are untouched")
         result = pickle.loads(data)
         if result[0] != "ok":
-            raise BackendError(f"{self.step} failed in PyMeshLab: {result[1]}")
+            raise BackendError(f"{self.step} failed in {self.library}: {result[1]}")
         return result[1]
 
     def cancel(self) -> None:
@@ -100,9 +100,9 @@ class Pending:
         self._conn.close()
 
 
-def isolated(step: str, func: Callable[..., Any], *args: Any) -> Any:
+def isolated(step: str, func: Callable[..., Any], *args: Any, library: str = "PyMeshLab") -> Any:
     """Run ``func(*args)`` in a forked child; a crash or an exception is a BackendError."""
-    return Pending(step, func, *args).result()
+    return Pending(step, func, *args, library=library).result()
 
 
 # -- the calls (each runs in the child) ---------------------------------------
@@ -204,3 +204,26 @@ def one_sided_distance(sampled: Mesh, target: Mesh) -> dict[str, float]:
     _guard(sampled, "deviation")
     _guard(target, "deviation")
     return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces)  # type: ignore[no-any-return]
+
+
+def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:
+    from igl.copyleft import cgal
+
+    vv, ff, pairs, birth, unique = cgal.remesh_self_intersections(v, f, stitch_all=True)
+    ff = unique[ff]
+    keep = (ff[:, 0] != ff[:, 1]) & (ff[:, 1] != ff[:, 2]) & (ff[:, 0] != ff[:, 2])
+    ff, birth = ff[keep], birth[keep]
+    used, inverse = np.unique(ff.ravel(), return_inverse=True)
+    vv, ff = vv[used], inverse.reshape(-1, 3)
+    n_cells, cells = cgal.extract_cells(vv, ff)
+    return vv, ff, birth, int(n_cells), cells, int(len(pairs))
+
+
+def arrangement(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:
+    """The mesh's arrangement (libigl on CGAL's exact kernel, in a child): every pair of crossing faces
+    split along their intersection, coincident vertices merged, and the cells of space the faces bound.
+    Returns (vertices (n, 3), faces (m, 3), birth (m,) the input face each came from, number of cells,
+    cells (m, 2) the cell on the positive and on the negative side of each face (0 = the outside),
+    crossing face pairs)."""
+    _guard(mesh, "arrangement")
+    return isolated("arrangement", _arrangement, mesh.vertices, mesh.faces, library="libigl")  # type: ignore[no-any-return]

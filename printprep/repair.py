@@ -9,10 +9,15 @@ Steps, each run only where it applies, stopping as soon as the mesh validates:
               outward (positive volume for every closed shell)
 4. shells     drop floating shells smaller than ``min_shell_share`` of the largest
 5. union      overlapping closed shells merged into one solid with Manifold
-6. wrap       only with ``wrap=True``: CGAL's alpha wrap (watertight by construction), with
+6. winding    only where faces cross: the region the surface winds around (its arrangement,
+              split along the intersection curves; cells labelled by the generalized winding
+              number; see ``printprep.winding``); faces that cross nothing keep their vertices
+7. wrap       only with ``wrap=True``: CGAL's alpha wrap (watertight by construction), with
               the volume change and the largest deviation from the input reported
 
-A mesh that validates as it comes is returned unchanged (same vertices and faces).
+A mesh that validates as it comes is returned unchanged (same vertices and faces). Faces split
+into pieces of fewer than four faces each (a soup of triangles) bound no volume: that is refused
+in one line (``NotPrintable``) before any step.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from printprep import backend
-from printprep.errors import BackendError, InputError
+from printprep.errors import BackendError, InputError, NotPrintable
 from printprep.mesh import Mesh, face_areas
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
@@ -34,6 +39,8 @@ MERGE_TOLERANCE = 1e-6  # x bounding-box diagonal
 MAX_HOLE_EDGES = 1000
 MIN_SHELL_SHARE = 0.001  # of the largest shell's volume (or area, for open shells)
 PASSES = 3
+KEEP_EXTENT = 0.9  # the winding solid must span this share of the mesh's bounding-box diagonal ...
+KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part the mesh meant
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
 
 
@@ -146,6 +153,8 @@ def repair(
     say = progress or (lambda _: None)
     say("validating the input")
     first = validate(mesh)
+    if not first.printable:
+        _refuse_soup(mesh)
     current, val = mesh, first
     steps: list[RepairStep] = []
 
@@ -155,7 +164,7 @@ def repair(
         steps.append(RepairStep(name, action, _summary(current, val), _summary(new, new_val), changes))
         current, val = new, new_val
 
-    ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union]
+    ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union, _winding]
     options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
     crashed: list[str] = []
     for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
@@ -183,6 +192,37 @@ def repair(
     if crashed and not val.printable:
         raise BackendError("; ".join(dict.fromkeys(crashed)) + "; the mesh could not be repaired and nothing was written")
     return current, RepairReport(steps, first, val, changed=bool(steps))
+
+
+def _refuse_soup(mesh: Mesh) -> None:
+    from printprep.winding import MIN_SOLID_FACES
+
+    n, labels = shell_labels(mesh)
+    sizes = np.bincount(labels, minlength=n)
+    if n and sizes.max() < MIN_SOLID_FACES:
+        raise NotPrintable(
+            f"the {len(mesh.faces):,} faces are {n:,} separate pieces of at most {int(sizes.max())} faces: "
+            "no piece can enclose a volume, so no solid is meant; nothing was written"
+        )
+
+
+def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    from printprep.winding import winding_solid
+
+    if val.count("self_intersections") == 0:
+        return None
+    try:
+        out, changes = winding_solid(mesh)
+    except BackendError:  # CGAL refuses faces that rounding left degenerate: the later steps (and --wrap) remain
+        return None
+    if changes["crossing_pairs"] == 0 and changes["openings_closed"] == 0:
+        return None  # nothing the arrangement can resolve (PyMeshLab's test sees near-touching faces only)
+    if len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
+        return None  # the faces wind around little of the part: not the solid meant (the wrap remains)
+    changes = {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+    action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "
+              f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed)")
+    return "winding", action, out, changes
 
 
 def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:

@@ -98,7 +98,7 @@ def test_repair_max_hole_edges_and_json(runner, tmp_path) -> None:
 
 
 def test_repair_wrap_closes_a_self_intersecting_part(runner, tmp_path) -> None:
-    src = MESHES / "manifold_self_intersectA.obj"
+    src = MESHES / "trimesh_bunny_zipper_res2.ply"  # folds PyMeshLab sees as crossings; no exact crossing to resolve
     plain = invoke(runner, "repair", src, "-o", tmp_path / "a.stl")
     assert plain.exit_code == 3 and "--wrap" in plain.stderr
     wrapped = invoke(runner, "repair", src, "-o", tmp_path / "b.stl", "--wrap", "--json")

@@ -65,15 +65,17 @@ def test_clean_controls_unchanged(name: str) -> None:
 
 
 def test_wrap_repairs_a_self_intersecting_shell() -> None:
-    mesh, _ = read_mesh(MESHES / "manifold_self_intersectA.obj")
+    """The zipper bunny: folds PyMeshLab counts as crossings, none the exact arrangement finds,
+    so only the wrap makes it printable."""
+    mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
     _, plain = repair(mesh)
     assert not plain.after.printable and [c.name for c in plain.after.failed] == ["self_intersections"]
     fixed, rep = repair(mesh, wrap=True)
     wrap = [s for s in rep.steps if s.name == "wrap"][0]
     assert rep.after.printable
     diag = mesh.diagonal
-    assert 0 < wrap.changes["max_deviation_mm"] < 0.042 * diag  # measured 3.3% of the diagonal (alpha 1%, thin parts)
-    assert wrap.changes["volume_after_mm3"] == pytest.approx(mesh.volume, rel=0.05)  # +1 to +2% (an offset surface)
+    assert 0 < wrap.changes["max_deviation_mm"] < 0.009 * diag  # measured 0.70% of the diagonal (alpha 1%)
+    assert wrap.changes["volume_after_mm3"] == pytest.approx(mesh.volume, rel=0.06)  # +4.5% (an offset surface over an open scan)
 
 
 def _segfault(*_: object) -> None:

@@ -1,0 +1,120 @@
+"""Self-intersections resolved by the arrangement and the winding number (printprep.winding, the
+repair ladder's winding step)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from printprep.io import read_mesh
+from printprep.mesh import Mesh
+from printprep.repair import repair
+from printprep.validate import validate
+from printprep.winding import close_openings, winding_solid
+
+from conftest import MESHES, invoke
+
+
+@pytest.fixture(scope="module")
+def crossing() -> tuple[Mesh, Mesh, object]:
+    """manifold's self_intersectA: closed and consistently wound, 334 faces crossing."""
+    mesh, _ = read_mesh(MESHES / "manifold_self_intersectA.obj")
+    fixed, rep = repair(mesh)
+    return mesh, fixed, rep
+
+
+def test_a_closed_self_intersecting_part_is_printable_without_the_wrap(crossing) -> None:
+    mesh, fixed, rep = crossing
+    assert rep.before.count("self_intersections") == 334
+    assert rep.after.printable, [c.detail for c in rep.after.failed]
+    step = next(s for s in rep.steps if s.name == "winding")
+    assert step.changes["crossing_pairs"] == 338 and step.changes["faces_split"] == 334
+    assert "wrap" not in [s.name for s in rep.steps]
+    man, status = fixed.to_manifold()
+    assert status == "NoError" and man is not None
+
+
+def test_the_solid_is_the_union_the_surface_winds_around(crossing) -> None:
+    """Volume against libigl's exact self-union (winding number >= 1); the signed volume of the
+    input counts the overlap twice, so it is larger."""
+    from igl.copyleft import cgal
+
+    mesh, fixed, _ = crossing
+    union = cgal.mesh_boolean(mesh.vertices, mesh.faces, np.zeros((0, 3)), np.zeros((0, 3), np.int64), "union")
+    exact = Mesh(union[0], union[1]).volume
+    assert fixed.volume == pytest.approx(exact, rel=0.005)
+    assert mesh.volume > exact * 1.02  # the overlap the input counted twice (0.148 against 0.1427)
+
+
+def test_every_vertex_stays_on_the_input_surface(crossing) -> None:
+    mesh, fixed, _ = crossing
+    _, dist, _ = trimesh.proximity.closest_point(mesh.to_trimesh(), fixed.vertices)
+    assert dist.max() < 0.0005 * mesh.diagonal
+
+
+def test_faces_away_from_the_crossings_keep_their_vertices(crossing) -> None:
+    mesh, fixed, _ = crossing
+    from printprep import backend
+
+    _, selected = backend.checks(mesh)
+    crossing_points = mesh.vertices[mesh.faces[selected].ravel()]
+    edge = np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1))
+    from scipy.spatial import cKDTree
+
+    near, _ = cKDTree(crossing_points).query(mesh.vertices[mesh.faces].mean(axis=1))
+    far = mesh.faces[near > 5 * edge]
+    assert len(far) > 0.5 * len(mesh.faces)
+
+    def triangles(m: Mesh, faces: np.ndarray) -> set[bytes]:
+        corners = m.vertices[faces]
+        return {np.sort(c.view("V24").ravel()).tobytes() for c in corners}
+
+    # far from every crossing, faces are either kept exactly (same three vertices) or dropped whole
+    # (they lie inside the other limb); none is moved or re-triangulated
+    kept = triangles(fixed, fixed.faces)
+    far_set = triangles(mesh, far)
+    tree = trimesh.proximity.ProximityQuery(fixed.to_trimesh())
+    on_surface = tree.signed_distance(mesh.vertices[far].mean(axis=1))
+    outer = far[np.abs(on_surface) < 1e-9 * mesh.diagonal]
+    assert len(outer) > 0.5 * len(far)
+    assert triangles(mesh, outer) <= kept
+    assert len(far_set & kept) == len(triangles(mesh, outer))
+
+
+def test_an_open_box_is_closed_across_its_opening() -> None:
+    """A box without its lid: the winding number inside is about 5/6, so the fan across the
+    opening is kept and the solid is the whole box."""
+    box = trimesh.creation.box(extents=(20, 10, 6))
+    top = box.face_normals[:, 2] > 0.5
+    open_box = Mesh(box.vertices, box.faces[~top])
+    closed, openings = close_openings(open_box)
+    assert openings == 1 and len(closed.faces) == len(open_box.faces) + 4
+    solid, info = winding_solid(open_box)
+    assert info["openings_closed"] == 1 and info["fan_faces_kept"] == 4
+    check = validate(solid)
+    assert check.count("boundary_edges") == 0 and solid.volume == pytest.approx(1200.0, rel=1e-9)
+
+
+def test_two_interpenetrating_boxes_in_one_shell_become_their_union() -> None:
+    """Two boxes glued into one shell by a shared corner vertex pass through each other: the
+    result is the union (volume 2 x 1000 - 125), closed and printable after the ladder."""
+    a = trimesh.creation.box(extents=(10, 10, 10))
+    b = trimesh.creation.box(extents=(10, 10, 10))
+    b.apply_translation((5, 5, 5))
+    mesh = Mesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
+    solid, info = winding_solid(mesh)
+    assert info["crossing_pairs"] > 0 and info["solid_cells"] >= 1
+    assert solid.volume == pytest.approx(2000.0 - 125.0, rel=1e-9)
+    assert validate(solid).count("self_intersections") == 0
+
+
+def test_a_triangle_soup_is_refused_in_one_line(runner, tmp_path) -> None:
+    src = MESHES / "trimesh_soup.stl"
+    before = src.read_bytes()
+    out = tmp_path / "soup.stl"
+    result = invoke(runner, "repair", src, "-o", out)
+    assert result.exit_code == 3, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "100 separate pieces" in lines[0] and "no solid is meant" in lines[0]
+    assert not out.exists() and src.read_bytes() == before
