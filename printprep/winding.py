@@ -73,13 +73,13 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
 
     Returns the new mesh (faces oriented outward; it may still touch itself along an edge or at
     a point, which the repair ladder's manifold step handles, and may hold slivers the clean step
-    removes) and the counts: ``crossing_pairs``,
-    ``faces_split`` (input faces cut along an intersection), ``faces_removed_inner`` (pieces of
-    faces inside the solid), ``openings_closed``, ``cells``, ``faces_before``, ``faces_after``."""
+    removes) and the counts: ``crossing_pairs``, ``faces_split`` (input faces cut along an
+    intersection), ``faces_removed_inner`` (pieces of faces inside the solid), ``openings_closed``,
+    ``fan_faces_kept``, ``cells``, ``solid_cells``, ``faces_before``, ``faces_after``."""
     import igl
 
-    flat = np.linalg.norm(np.cross(*(mesh.vertices[mesh.faces[:, 1:]] - mesh.vertices[mesh.faces[:, :1]]).transpose(1, 0, 2)), axis=1) == 0
-    closed, openings = close_openings(Mesh(mesh.vertices, mesh.faces[~flat], mesh.name))  # CGAL refuses collinear faces
+    solid_faces = mesh.faces[face_areas(mesh.vertices, mesh.faces) > 0]  # CGAL refuses collinear faces
+    closed, openings = close_openings(Mesh(mesh.vertices, solid_faces, mesh.name))
     vv, ff, birth, n_cells, cells, pairs = backend.arrangement(closed)
     probes = np.concatenate(_probes(vv, ff, OFFSET * mesh.diagonal))
     w = igl.fast_winding_number(mesh.vertices, mesh.faces, probes)  # the faces as they came, not the fans
@@ -93,8 +93,8 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     faces[turn] = faces[turn][:, ::-1]
     used, inverse = np.unique(faces.ravel(), return_inverse=True)
     out = Mesh(vv[used], inverse.reshape(-1, 3), mesh.name, list(mesh.warnings))
-    real = birth < len(mesh.faces)
-    pieces = np.bincount(birth[real], minlength=len(mesh.faces))
+    real = birth < len(solid_faces)  # the fans come after the faces
+    pieces = np.bincount(birth[real], minlength=len(solid_faces))
     info = {
         "crossing_pairs": pairs,
         "faces_split": int((pieces > 1).sum()),
