@@ -27,6 +27,7 @@ from scipy.sparse.csgraph import connected_components
 
 from printprep import backend
 from printprep.mesh import Mesh, face_areas
+from printprep.validate import edge_topology
 
 __all__ = ["winding_solid", "close_openings", "INSIDE", "MIN_SOLID_FACES"]
 
@@ -43,9 +44,8 @@ def close_openings(mesh: Mesh) -> tuple[Mesh, int]:
     f = mesh.faces
     n = len(mesh.vertices)
     heads, tails = f.ravel(), np.roll(f, -1, axis=1).ravel()
-    key = np.minimum(heads, tails) * n + np.maximum(heads, tails)
-    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    once = counts[inverse] == 1
+    topo = edge_topology(f, n)
+    once = topo["counts"][topo["face_of_halfedge_edge"]] == 1
     if not once.any():
         return mesh, 0
     a, b = heads[once], tails[once]  # boundary half-edges a -> b; the fan runs b -> a
