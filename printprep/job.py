@@ -50,6 +50,8 @@ class Job:
     simplify: bool = True  # simplify the part to ``tolerance`` (or to ``max_faces``)
     tolerance: float | None = None  # mm; None: simplify.printer_tolerance(profile)
     max_faces: int | None = None
+    shown_as: str | None = None  # the input's name in the outputs when the job reads a copy of it (batch --send-inputs)
+    input_sha256: str | None = None  # the input's SHA-256 when the caller has it (else computed for the sidecar)
 
 
 @dataclass

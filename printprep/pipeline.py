@@ -15,7 +15,7 @@ import numpy as np
 
 from printprep.errors import InputError
 from printprep.export import prepare, write_outputs
-from printprep.io import Cloud, check_complete, check_output_path, output_folder, read_input
+from printprep.io import Cloud, check_complete, check_output_path, file_sha256, output_folder, read_input
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mca.cleaning import clean_points
@@ -98,6 +98,9 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
         accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth,
     )
+    info["sha256"] = job.input_sha256 or file_sha256(job.input)
+    if job.shown_as:
+        info["file"] = job.shown_as
     warnings = list(mca.warnings) if mca else list(mesh.warnings)
     if job.simplify:
         t = time.perf_counter()
@@ -204,6 +207,8 @@ def _move_metrics(val: Validation, placed: Mesh, transform: np.ndarray) -> None:
 
 def sidecar(result: JobResult) -> dict[str, Any]:
     """The JSON that travels next to the print files."""
+    from printprep import __version__
+
     m = result.validation.metrics
     volume_cm3 = m["volume_mm3"] / 1000.0
     prof = result.job.profile
@@ -223,4 +228,6 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "printer_checks": [c.to_dict() for c in result.printer],
         "smoothing": result.input_info.get("smoothing"),
         "simplification": result.input_info.get("simplification"),
+        "source": {"file": Path(result.input_info["file"]).name, "sha256": result.input_info.get("sha256")},
+        "printprep": __version__,
     }

@@ -154,6 +154,47 @@ def test_sigterm_during_meshing_exits_promptly(tmp_path) -> None:
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["big.npy"]
 
 
+WRITER = """
+import signal, sys
+from pathlib import Path
+from printprep.io.atomic import _interrupt, atomic_output
+folder, stop = Path(sys.argv[1]), Path(sys.argv[2])
+signal.signal(signal.SIGINT, _interrupt)
+interrupted = 0
+print("ready", flush=True)
+while True:
+    try:
+        if stop.exists():
+            break
+        with atomic_output(folder / "part.stl") as tmp:
+            tmp.write_bytes(b"x" * 200_000)
+    except KeyboardInterrupt:
+        interrupted += 1
+print(interrupted)
+"""
+
+
+def test_interrupts_at_any_moment_of_a_write_leave_no_temporary_file(tmp_path) -> None:
+    """150 Ctrl-C at random moments of atomic writes: never a half-written or temporary file (an interrupt
+    landing inside tempfile.mkstemp, or in contextlib's code around the ``with``, used to leave one)."""
+    import random
+
+    folder, stop = tmp_path / "out", tmp_path / "stop"
+    folder.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(folder), str(stop)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    rng = random.Random(7)
+    for _ in range(150):
+        time.sleep(rng.uniform(0.002, 0.02))
+        proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    stop.touch()
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert int(out) >= 100  # the signals did interrupt writes
+    assert [p.name for p in folder.iterdir()] == ["part.stl"] and (folder / "part.stl").stat().st_size == 200_000
+
+
 # -- property-based: readers never raise anything but InputError ------------------
 READERS = {".xyz": read_cloud, ".ply": read_cloud, ".pcd": read_cloud, ".stl": read_mesh, ".obj": read_mesh, ".off": read_mesh}
 SEEDS = {".xyz": CLOUDS / "cgal_oni.xyz", ".ply": MESHES / "trimesh_bunny_zipper_res2.ply", ".pcd": CLOUDS / "pcl_car6.pcd",

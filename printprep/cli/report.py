@@ -63,16 +63,23 @@ def batch(
     pictures: Annotated[bool, typer.Option("--pictures/--no-pictures")] = True,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: AcceptTruncated = False,
+    scheduler: Annotated[str | None, typer.Option(help="Run on a running Dask scheduler (e.g. tcp://10.0.0.5:8786); needs the cluster extra.")] = None,
+    cluster: Annotated[str | None, typer.Option(help="Run on a Dask LocalCluster of N workers started here: local:N.")] = None,
+    send_inputs: Annotated[bool, typer.Option("--send-inputs", help="Send each file's bytes to the workers and write their outputs "
+                                             "here (for workers without the shared folder).")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Run every file again (otherwise files whose outputs are up to date are skipped).")] = False,
 ) -> None:
-    """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV."""
+    """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV.
+
+    A rerun skips each file whose outputs exist and were made from the same input bytes, printprep version,
+    profile and options (--force runs all). A worker that dies has its file tried again, at most twice."""
     from printprep.batch import run_batch
 
     if not folder.is_dir():
         raise InputError(f"{folder}: not a folder")
     output_folder(output)
     summary = run_batch(folder, profile=profile, out_dir=output, jobs=jobs, units=units.value, pictures=pictures, quiet=quiet,
-                        accept_truncated=accept_truncated)
-    ok = sum(1 for r in summary["rows"] if r["status"] == "printable")
-    out.print(f"{len(summary['rows'])} files: {ok} printable, {len(summary['rows']) - ok} not or failed")
+                        accept_truncated=accept_truncated, scheduler=scheduler, cluster=cluster, send_inputs=send_inputs, force=force)
+    out.print(summary["line"])
     out.print(f"wrote     {summary['html']}")
     out.print(f"wrote     {summary['csv']}")

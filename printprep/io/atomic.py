@@ -8,15 +8,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import signal
-import tempfile
 import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from printprep.errors import InputError
 
-__all__ = ["atomic_output", "check_output_path", "check_readable", "output_folder"]
+__all__ = ["atomic_output", "check_output_path", "check_readable", "output_folder", "signals_interrupt"]
 
 
 def check_readable(path: Path) -> Path:
@@ -75,10 +75,8 @@ def atomic_output(path: Path) -> Iterator[Path]:
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    with _signals_interrupt():
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=folder)
-        os.close(fd)
-        tmp = Path(tmp_name)
+    with signals_interrupt():
+        tmp = _create_temporary(folder, path.name)
         try:
             yield tmp
             os.chmod(tmp, 0o644)
@@ -89,16 +87,43 @@ def atomic_output(path: Path) -> Iterator[Path]:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+        finally:
+            _WRITING.discard(tmp)
+
+
+# The temporary files being written. The signal handler removes them itself: a KeyboardInterrupt raised
+# in contextlib's own code (entering or leaving the ``with``, before the generator is resumed) would
+# otherwise skip the clean-up above and leave one behind.
+_WRITING: set[Path] = set()
+
+
+def _create_temporary(folder: Path, name: str) -> Path:
+    """A new empty file ``.<name>.<random>.part`` in ``folder``, registered in _WRITING before it exists
+    (tempfile.mkstemp would leave it behind when the interrupt lands between its open and its return)."""
+    while True:
+        tmp = folder / f".{name}.{secrets.token_hex(4)}.part"
+        _WRITING.add(tmp)
+        try:
+            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+            return tmp
+        except FileExistsError:
+            _WRITING.discard(tmp)
+        except BaseException:  # an OSError created nothing; an interrupt's handler has removed it
+            _WRITING.discard(tmp)
+            raise
 
 
 def _interrupt(signum: int, frame: object) -> None:
+    for tmp in list(_WRITING):
+        tmp.unlink(missing_ok=True)
     raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
-def _signals_interrupt() -> Iterator[None]:
-    """While a file is written, SIGINT and SIGTERM raise KeyboardInterrupt (so the temporary
-    file is removed) instead of ending the process where it stands."""
+def signals_interrupt() -> Iterator[None]:
+    """While a file is written (or a batch waits for its workers), SIGINT and SIGTERM raise
+    KeyboardInterrupt (so the temporary file is removed, the summary written) instead of ending
+    the process where it stands."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -11,10 +12,19 @@ from printprep.io.clouds import CLOUD_EXTENSIONS, Cloud, read_cloud
 from printprep.io.meshes import MESH_EXTENSIONS, read_mesh
 from printprep.mesh import Mesh
 
-__all__ = ["read_input", "check_complete", "INPUT_EXTENSIONS"]
+__all__ = ["read_input", "check_complete", "file_sha256", "INPUT_EXTENSIONS"]
 
 INPUT_EXTENSIONS = tuple(sorted(set(CLOUD_EXTENSIONS) | set(MESH_EXTENSIONS)))
 _EITHER = (".ply", ".obj", ".off")
+
+
+def file_sha256(path: Path | str) -> str:
+    """The SHA-256 of a file's bytes (hex), read in 4 MiB pieces."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 22):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def read_input(path: Path | str) -> tuple[Mesh | None, Cloud | None, str]:
