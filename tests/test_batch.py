@@ -58,6 +58,13 @@ def test_the_cluster_gives_the_pools_rows_and_a_rerun_skips_them(folder, tmp_pat
     from printprep.io import file_sha256
 
     assert side["source"] == {"file": "trimesh_20mm-xyz-cube.stl", "sha256": file_sha256(folder / "trimesh_20mm-xyz-cube.stl")}
+    import jsonschema
+
+    schema = json.loads((HERE.parent / "docs" / "schemas" / "batch-record.schema.json").read_text())
+    for sub in ("trimesh_20mm-xyz-cube", "assimp_invalid", "kitten"):
+        record = json.loads((tmp_path / "dask" / sub / "batch-record.json").read_text())
+        jsonschema.validate(record, schema)
+        assert record["input"]["sha256"] == file_sha256(next(folder.glob(sub + ".*")))
     again = run_batch(folder, profile="generic-fff", out_dir=tmp_path / "dask", pictures=False, quiet=True, cluster="local:2")
     assert [r["run"] for r in again["rows"]] == ["skipped"] * 5 and again["counts"]["skipped"] == 5
     assert [[r[k] for k in SAME] for r in again["rows"]] == [[r[k] for k in SAME] for r in dask["rows"]]
