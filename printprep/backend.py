@@ -164,6 +164,9 @@ FILTERS = {
     "close_holes": "meshing_close_holes",
     "orient": "meshing_re_orient_faces_coherently",
     "alpha_wrap": "generate_alpha_wrap",
+    "select_self_intersections": "compute_selection_by_self_intersections_per_face",
+    "dilate_selection": "apply_selection_dilatation",
+    "remove_selected_faces": "meshing_remove_selected_faces",
 }
 
 
@@ -217,6 +220,19 @@ def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     vv, ff = vv[used], inverse.reshape(-1, 3)
     n_cells, cells = cgal.extract_cells(vv, ff)
     return vv, ff, birth, int(n_cells), cells, int(len(pairs))
+
+
+def _exact_crossings(v: np.ndarray, f: np.ndarray) -> int:
+    from igl.copyleft import cgal
+
+    return int(len(cgal.remesh_self_intersections(v, f, detect_only=True)[2]))
+
+
+def exact_crossings(mesh: Mesh) -> int:
+    """Pairs of faces that cross or touch away from their shared vertices, by CGAL's exact predicates
+    (libigl, in a child)."""
+    _guard(mesh, "exact self-intersection test")
+    return isolated("exact self-intersection test", _exact_crossings, mesh.vertices, mesh.faces, library="libigl")  # type: ignore[no-any-return]
 
 
 def arrangement(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:

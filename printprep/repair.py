@@ -41,6 +41,9 @@ MIN_SHELL_SHARE = 0.001  # of the largest shell's volume (or area, for open shel
 PASSES = 3
 KEEP_EXTENT = 0.9  # the winding solid must span this share of the mesh's bounding-box diagonal ...
 KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part the mesh meant
+REFILL_RINGS = (1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, tried in order
+REFILL_MAX_SHARE = 0.05  # of the faces: a refill that re-triangulates more is not local
+REFILL_MAX_VOLUME = 0.005  # relative volume change a refill may make
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
 
 
@@ -164,7 +167,7 @@ def repair(
         steps.append(RepairStep(name, action, _summary(current, val), _summary(new, new_val), changes))
         current, val = new, new_val
 
-    ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union, _winding]
+    ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union, _winding, _refill]
     options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
     crashed: list[str] = []
     for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
@@ -223,6 +226,49 @@ def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dic
     action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "
               f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed)")
     return "winding", action, out, changes
+
+
+def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    """Faces PyMeshLab's (floating-point) test flags where CGAL's exact predicates find no crossing: folds
+    and near-touching slivers, typically left by a hole fill. They and REFILL_RINGS rings of neighbours are
+    re-triangulated from the same vertices (removed, the hole closed again): no vertex moves, nothing
+    farther away changes. Only for a closed surface with no exact crossing (a real crossing is the winding
+    step's; removing faces there would lose the part)."""
+    si = val.count("self_intersections")
+    if si <= 0 or val.count("boundary_edges") > 0 or val.count("non_manifold_edges") > 0:
+        return None
+    if backend.exact_crossings(mesh) > 0:
+        return None
+    f = backend.FILTERS
+    volume = float(mesh.volume)
+    for rings in REFILL_RINGS:
+        steps: list[tuple[str, dict[str, Any]]] = [(f["select_self_intersections"], {})]
+        steps += [(f["dilate_selection"], {})] * rings
+        steps += [(f["remove_selected_faces"], {}), (f["remove_unreferenced"], {}),
+                  (f["close_holes"], {"maxholesize": int(max_hole_edges), "selfintersection": True, "refinehole": False}), (f["orient"], {})]
+        out, _flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "refill"))
+        kept = _shared_faces(mesh, out)
+        changed = int(len(mesh.faces) - kept)
+        if changed > REFILL_MAX_SHARE * len(mesh.faces):
+            return None
+        check = validate(out)
+        if check.count("self_intersections") == 0 and check.printable and abs(float(out.volume) / volume - 1.0) <= REFILL_MAX_VOLUME:
+            changes = {"flagged_faces": si, "rings": rings, "faces_replaced": changed, "faces_added": int(len(out.faces) - kept),
+                       "volume_before_mm3": volume, "volume_after_mm3": float(out.volume)}
+            action = (f"re-triangulated {changed:,} faces around {si:,} that PyMeshLab flags as crossing where CGAL's exact test "
+                      f"finds none (folds): the same vertices, {rings} ring(s) of neighbours")
+            return "refill", action, out, changes
+    return None
+
+
+def _shared_faces(a: Mesh, b: Mesh) -> int:
+    """Faces of ``b`` that are faces of ``a``: the same three vertex positions."""
+
+    def keys(m: Mesh) -> np.ndarray:
+        corners = np.ascontiguousarray(m.vertices[m.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]  # (n, 3)
+        return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
+
+    return int(len(np.intersect1d(keys(a), keys(b))))
 
 
 def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:

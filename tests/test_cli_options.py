@@ -97,8 +97,13 @@ def test_repair_max_hole_edges_and_json(runner, tmp_path) -> None:
     assert read_mesh(tmp_path / "b.stl")[0].to_trimesh().is_watertight
 
 
-def test_repair_wrap_closes_a_self_intersecting_part(runner, tmp_path) -> None:
+def test_repair_wrap_closes_a_self_intersecting_part(runner, tmp_path, monkeypatch) -> None:
     src = MESHES / "trimesh_bunny_zipper_res2.ply"  # folds PyMeshLab sees as crossings; no exact crossing to resolve
+    refilled = invoke(runner, "repair", src, "-o", tmp_path / "r.stl", "--json")  # the refill step re-triangulates the folds
+    assert refilled.exit_code == 0 and "refill" in [s["name"] for s in json.loads(refilled.stdout)["steps"]]
+    import printprep.repair as rp
+
+    monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)  # without it, only the wrap makes the zipper printable
     plain = invoke(runner, "repair", src, "-o", tmp_path / "a.stl")
     assert plain.exit_code == 3 and "--wrap" in plain.stderr
     wrapped = invoke(runner, "repair", src, "-o", tmp_path / "b.stl", "--wrap", "--json")

@@ -64,9 +64,13 @@ def test_clean_controls_unchanged(name: str) -> None:
     np.testing.assert_array_equal(fixed.faces, mesh.faces)
 
 
-def test_wrap_repairs_a_self_intersecting_shell() -> None:
-    """The zipper bunny: folds PyMeshLab counts as crossings, none the exact arrangement finds,
-    so only the wrap makes it printable."""
+def test_wrap_repairs_a_self_intersecting_shell(monkeypatch) -> None:
+    """The zipper bunny without the refill step: folds PyMeshLab counts as crossings, none the exact
+    arrangement finds, so only the wrap makes it printable. (With the refill, the ladder repairs it
+    without the wrap: test_winding.)"""
+    import printprep.repair as rp
+
+    monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)
     mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
     _, plain = repair(mesh)
     assert not plain.after.printable and [c.name for c in plain.after.failed] == ["self_intersections"]

@@ -118,3 +118,40 @@ def test_a_triangle_soup_is_refused_in_one_line(runner, tmp_path) -> None:
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "100 separate pieces" in lines[0] and "no solid is meant" in lines[0]
     assert not out.exists() and src.read_bytes() == before
+
+
+def test_folds_a_hole_fill_left_are_retriangulated_from_the_same_vertices(monkeypatch) -> None:
+    """The Stanford zipper bunny: after its holes are closed PyMeshLab flags 19 faces as crossing where CGAL's
+    exact test finds none (folds of the fill). The refill step re-triangulates them and one ring of
+    neighbours from the same vertices; the part is printable and nothing else moves."""
+    import printprep.repair as rp
+    from printprep import backend
+
+    mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
+    with monkeypatch.context() as m:
+        m.setattr(rp, "_refill", lambda *a, **k: None)
+        before, rep = repair(mesh)
+    assert not rep.after.printable and [c.name for c in rep.after.failed] == ["self_intersections"]
+    assert backend.exact_crossings(before) == 0
+    name, _, after, changes = rp._refill(before, rep.after, max_hole_edges=rp.MAX_HOLE_EDGES)
+    assert name == "refill" and validate(after).printable
+    assert changes["flagged_faces"] == rep.after.count("self_intersections") and changes["faces_replaced"] <= 0.01 * len(before.faces)
+    # no vertex moves: every vertex of the result is one of the mesh's, exactly
+    old = {row.tobytes() for row in before.vertices}
+    assert all(row.tobytes() in old for row in after.vertices)
+    assert abs(after.volume / before.volume - 1) < 1e-3
+    assert rp._shared_faces(before, after) == len(before.faces) - changes["faces_replaced"]
+    final, rep2 = repair(mesh)  # the ladder runs it itself, without --wrap
+    assert rep2.after.printable and [s.name for s in rep2.steps][-1] == "refill"
+    assert final.volume == pytest.approx(after.volume, rel=1e-3)
+
+
+def test_the_refill_leaves_a_real_crossing_to_the_winding_step() -> None:
+    import printprep.repair as rp
+
+    a, b = trimesh.creation.box(extents=(2, 2, 2)), trimesh.creation.box(extents=(2, 2, 2))
+    b.apply_translation((1, 0.5, 0.3))
+    both = Mesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
+    val = validate(both)
+    assert val.count("self_intersections") > 0 and val.count("boundary_edges") == 0
+    assert rp._refill(both, val, max_hole_edges=rp.MAX_HOLE_EDGES) is None
