@@ -41,8 +41,7 @@ MIN_SHELL_SHARE = 0.001  # of the largest shell's volume (or area, for open shel
 PASSES = 3
 KEEP_EXTENT = 0.9  # the winding solid must span this share of the mesh's bounding-box diagonal ...
 KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part the mesh meant
-REFILL_RINGS = (1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, tried in order
-REFILL_MAX_SHARE = 0.05  # of the faces: a refill that re-triangulates more is not local
+REFILL_RINGS = (0, 1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, fewest first
 REFILL_MAX_VOLUME = 0.005  # relative volume change a refill may make
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
 
@@ -158,8 +157,20 @@ def repair(
     first = validate(mesh)
     if not first.printable:
         _refuse_soup(mesh)
-    current, val = mesh, first
+    options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
+    crashed: list[str] = []
     steps: list[RepairStep] = []
+    current, val = _climb(mesh, first, steps, options, say, crashed)
+    if not val.printable and first.count("boundary_edges") > 0 and first.count("self_intersections") > 0:
+        # Open pieces that cross: the ladder's hole filling and shell removal work on pieces that were never
+        # meant to close by themselves. Rebuild from the soup instead (the winding step on the input as it
+        # came), then climb again; taken only if that ends printable.
+        soup_steps: list[RepairStep] = []
+        rebuilt = _rebuild_from_soup(mesh, first, soup_steps, say)
+        if rebuilt is not None:
+            alt, alt_val = _climb(rebuilt[0], rebuilt[1], soup_steps, options, say, [])
+            if alt_val.printable:
+                current, val, steps = alt, alt_val, soup_steps
 
     def record(name: str, action: str, new: Mesh, changes: dict[str, Any]) -> None:
         nonlocal current, val
@@ -167,10 +178,21 @@ def repair(
         steps.append(RepairStep(name, action, _summary(current, val), _summary(new, new_val), changes))
         current, val = new, new_val
 
+    if wrap and not val.printable:
+        say("repair: alpha wrap")
+        record(*_wrap(current, wrap_alpha))
+    if crashed and not val.printable:
+        raise BackendError("; ".join(dict.fromkeys(crashed)) + "; the mesh could not be repaired and nothing was written")
+    return current, RepairReport(steps, first, val, changed=bool(steps))
+
+
+def _climb(mesh: Mesh, val: Validation, steps: list[RepairStep], options: dict[str, Any], say: Any,
+           crashed: list[str]) -> tuple[Mesh, Validation]:
+    """The ladder, in order, PASSES times at most (a later step can leave work for an earlier one: new
+    degenerate faces, ...); each step that changes the mesh is appended to ``steps``."""
     ladder: list[Callable[..., StepResult | None]] = [_clean, _manifold, _holes, _shells_step, _union, _winding, _refill]
-    options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
-    crashed: list[str] = []
-    for _ in range(PASSES):  # a later step can leave work for an earlier one (new degenerate faces, ...)
+    current = mesh
+    for _ in range(PASSES):
         before = len(steps)
         for step in ladder:
             if val.printable:
@@ -183,18 +205,33 @@ def repair(
                 steps.append(RepairStep(name, f"failed: {exc}", _summary(current, val), _summary(current, val)))
                 crashed.append(str(exc))
                 continue
-            if result is not None and result[2].faces.shape != current.faces.shape or (
-                result is not None and not np.array_equal(result[2].faces, current.faces)
-            ):
-                record(*result)
+            if result is not None and (result[2].faces.shape != current.faces.shape or not np.array_equal(result[2].faces, current.faces)):
+                new_val = validate(result[2])
+                steps.append(RepairStep(result[0], result[1], _summary(current, val), _summary(result[2], new_val), result[3]))
+                current, val = result[2], new_val
         if val.printable or len(steps) == before:
             break
-    if wrap and not val.printable:
-        say("repair: alpha wrap")
-        record(*_wrap(current, wrap_alpha))
-    if crashed and not val.printable:
-        raise BackendError("; ".join(dict.fromkeys(crashed)) + "; the mesh could not be repaired and nothing was written")
-    return current, RepairReport(steps, first, val, changed=bool(steps))
+    return current, val
+
+
+def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say: Any) -> tuple[Mesh, Validation] | None:
+    """The winding step on the input as it came, as one soup of faces: the region its faces wind around."""
+    from printprep.winding import winding_solid
+
+    say("repair: rebuilding from the faces as a soup")
+    try:
+        out, changes = winding_solid(mesh)
+    except BackendError:  # CGAL refuses: the ladder's answer stands
+        return None
+    if changes["crossing_pairs"] == 0 or len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
+        return None
+    changes = {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+    new_val = validate(out)
+    action = (f"rebuilt from a soup: its open pieces cross ({changes['crossing_pairs']:,} crossing face pairs), so the solid is the "
+              f"region the faces wind around ({changes['openings_closed']:,} openings closed, {changes['faces_split']:,} faces split, "
+              f"{changes['faces_removed_inner']:,} pieces inside removed)")
+    steps.append(RepairStep("soup", action, _summary(mesh, val), _summary(out, new_val), changes))
+    return out, new_val
 
 
 def _refuse_soup(mesh: Mesh) -> None:
@@ -249,8 +286,6 @@ def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tu
         out, _flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "refill"))
         kept = _shared_faces(mesh, out)
         changed = int(len(mesh.faces) - kept)
-        if changed > REFILL_MAX_SHARE * len(mesh.faces):
-            return None
         check = validate(out)
         if check.count("self_intersections") == 0 and check.printable and abs(float(out.volume) / volume - 1.0) <= REFILL_MAX_VOLUME:
             changes = {"flagged_faces": si, "rings": rings, "faces_replaced": changed, "faces_added": int(len(out.faces) - kept),

@@ -155,3 +155,21 @@ def test_the_refill_leaves_a_real_crossing_to_the_winding_step() -> None:
     val = validate(both)
     assert val.count("self_intersections") > 0 and val.count("boundary_edges") == 0
     assert rp._refill(both, val, max_hole_edges=rp.MAX_HOLE_EDGES) is None
+
+
+def test_open_pieces_that_cross_are_rebuilt_from_a_soup() -> None:
+    """The VW beetle: open (296 boundary edges), 47 non-manifold edges, 78 crossing face pairs between its
+    pieces. The ladder alone mangles it (hole fills across crossing pieces); rebuilt from the faces as a soup
+    (the region they wind around, openings closed by fans) and then repaired, it is printable without the
+    wrap, its volume that of the winding solid, and the report says it was rebuilt."""
+    mesh, _ = read_mesh(MESHES / "c3d_beetle.obj")
+    solid, info = winding_solid(mesh)
+    fixed, rep = repair(mesh)
+    assert rep.after.printable
+    first = rep.steps[0]
+    assert first.name == "soup" and "rebuilt from a soup" in first.action and first.changes["crossing_pairs"] == info["crossing_pairs"] > 0
+    assert fixed.volume == pytest.approx(solid.volume, rel=0.005)
+    t = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    _, d, _ = trimesh.proximity.closest_point(t, fixed.vertices)
+    on_surface = d <= 0.0005 * mesh.diagonal
+    assert on_surface.sum() >= len(d) - info["openings_closed"]  # all but the centres of the fans that close the openings

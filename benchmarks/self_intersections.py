@@ -1,0 +1,85 @@
+"""Self-intersecting parts: `printprep repair` without and with `--wrap`, against MeshFix (pymeshfix, where
+installed), on the defective meshes of ../shared/data that describe a part.
+
+For each file and method: printable (printprep's validation of the result: trimesh, manifold3d and
+PyMeshLab's self-intersection test), faces the input has that the result does not (changed), the volume
+against the winding-number solid of the input (libigl/CGAL: the region its faces wind around), the largest
+distance of a result vertex from the input surface and how many lie farther than 0.05% of the diagonal
+(hole fills and caps across openings lie off the input by nature), and the time.
+
+    .venv/bin/python benchmarks/self_intersections.py
+    /path/with/pymeshfix/bin/python benchmarks/self_intersections.py --meshfix-only   # MeshFix's rows in a venv that has it
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from printprep.errors import PrintprepError
+from printprep.io import read_input
+from printprep.mesh import Mesh
+from printprep.repair import _shared_faces, repair
+from printprep.validate import validate
+from printprep.winding import winding_solid
+
+SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "meshes"
+FILES = ["manifold_self_intersectA.obj", "trimesh_bunny_zipper_res2.ply", "manifold_openscad-nonmanifold-crash.obj",
+         "trimesh_wallhole.obj", "c3d_beetle.obj", "assimp_Wuson.stl"]
+
+
+def _meshfix(mesh: Mesh) -> Mesh:
+    import pymeshfix
+
+    fix = pymeshfix.MeshFix(mesh.vertices, mesh.faces)
+    fix.repair()
+    return Mesh(np.asarray(fix.v, float), np.asarray(fix.f, np.int64))
+
+
+def _row(name: str, method: str, mesh: Mesh, out: Mesh | None, seconds: float, reference: float | None, note: str = "") -> str:
+    if out is None or len(out.faces) == 0:
+        return f"| {name} | {method} | no | | | | | {seconds:.1f} | {note or 'nothing left'} |"
+    val = validate(out)
+    changed = len(mesh.faces) - _shared_faces(mesh, out)
+    t = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    _, d, _ = trimesh.proximity.closest_point(t, out.vertices)
+    diag = mesh.diagonal
+    vol = f"{100 * (out.volume / reference - 1):+.2f}%" if reference else ""
+    return (f"| {name} | {method} | {'yes' if val.printable else 'no: ' + ', '.join(c.name for c in val.failed)} | {changed:,} of {len(mesh.faces):,} | "
+            f"{len(out.faces):,} | {vol} | {100 * d.max() / diag:.3f}% ({int((d > 0.0005 * diag).sum())} beyond 0.05%) | {seconds:.1f} | {note} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--meshfix-only", action="store_true")
+    a = ap.parse_args()
+    print("| file | method | printable | input faces changed | faces out | volume vs winding solid | farthest vertex from the input (share of diagonal) | s | note |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in FILES:
+        mesh, _, _ = read_input(SHARED / name)
+        si = validate(mesh).count("self_intersections")
+        try:
+            reference: float | None = float(winding_solid(mesh)[0].volume)
+        except PrintprepError:
+            reference = None
+        label = f"{name} ({si} crossing faces)"
+        methods = ["meshfix"] if a.meshfix_only else ["printprep repair", "printprep repair --wrap"]
+        for method in methods:
+            t = time.perf_counter()
+            try:
+                if method == "meshfix":
+                    out, note = _meshfix(mesh), ""
+                else:
+                    out, rep = repair(mesh, wrap=method.endswith("--wrap"))
+                    note = " ".join(s.name for s in rep.steps)
+            except PrintprepError as exc:
+                out, note = None, f"refused: {str(exc)[:80]}"
+            print(_row(label, method, mesh, out, time.perf_counter() - t, reference, note), flush=True)
+
+
+if __name__ == "__main__":
+    main()
