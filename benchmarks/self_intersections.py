@@ -37,7 +37,7 @@ def _meshfix(mesh: Mesh) -> Mesh:
 
     fix = pymeshfix.MeshFix(mesh.vertices, mesh.faces)
     fix.repair()
-    return Mesh(np.asarray(fix.v, float), np.asarray(fix.f, np.int64))
+    return Mesh(np.asarray(fix.points, float), np.asarray(fix.faces, np.int64))
 
 
 def _row(name: str, method: str, mesh: Mesh, out: Mesh | None, seconds: float, reference: float | None, note: str = "") -> str:
@@ -48,7 +48,7 @@ def _row(name: str, method: str, mesh: Mesh, out: Mesh | None, seconds: float, r
     t = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
     _, d, _ = trimesh.proximity.closest_point(t, out.vertices)
     diag = mesh.diagonal
-    vol = f"{100 * (out.volume / reference - 1):+.2f}%" if reference else ""
+    vol = f"{100 * (out.volume / reference - 1):+.2f}%" if reference else "n/a (no winding solid of the input)"
     return (f"| {name} | {method} | {'yes' if val.printable else 'no: ' + ', '.join(c.name for c in val.failed)} | {changed:,} of {len(mesh.faces):,} | "
             f"{len(out.faces):,} | {vol} | {100 * d.max() / diag:.3f}% ({int((d > 0.0005 * diag).sum())} beyond 0.05%) | {seconds:.1f} | {note} |")
 
@@ -63,7 +63,9 @@ def main() -> None:
         mesh, _, _ = read_input(SHARED / name)
         si = validate(mesh).count("self_intersections")
         try:
-            reference: float | None = float(winding_solid(mesh)[0].volume)
+            solid = winding_solid(mesh)[0]
+            # duplicate and internal faces (the zipper) leave the raw input's winding solid a few crumbs: no reference
+            reference: float | None = float(solid.volume) if solid.area >= 0.25 * mesh.area else None
         except PrintprepError:
             reference = None
         label = f"{name} ({si} crossing faces)"
