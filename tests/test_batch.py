@@ -220,3 +220,11 @@ def test_cluster_options_are_checked(folder, tmp_path) -> None:
     r = _cli("batch", folder, "--profile", "generic-fff", "-o", tmp_path / "o", "--scheduler", "tcp://127.0.0.1:1", timeout=60)
     assert r.returncode == 4 and "no Dask scheduler answered" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "summary.csv").exists()
+
+
+def test_without_dask_the_error_says_how_to_install_it(folder, tmp_path, monkeypatch) -> None:
+    from printprep.errors import InputError
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if the cluster extra were not installed
+    with pytest.raises(InputError, match=r"pip install -c requirements.lock -e '\.\[cluster\]'"):
+        run_batch(folder, profile="generic-fff", out_dir=tmp_path / "o", pictures=False, quiet=True, cluster="local:2")
