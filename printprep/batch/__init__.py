@@ -9,6 +9,7 @@ One file failing is a row in the summary, not the end of the batch.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -107,7 +108,8 @@ def _with_data(task: FileTask) -> FileTask:
 
 
 def _collect(results: Any, summary: Summary, progress: _Progress, running: list[Any], out_dir: Path, sent: bool) -> None:
-    for task, result in _ticking(results, progress, running):
+    progress.watch(running)
+    for task, result in results:
         row = result["row"]
         if sent:
             try:
@@ -118,19 +120,17 @@ def _collect(results: Any, summary: Summary, progress: _Progress, running: list[
         progress.advance(row)
 
 
-def _ticking(results: Any, progress: _Progress, running: list[Any]) -> Any:
-    for item in results:
-        yield item
-        progress.running(running[0]())
-
-
 class _Progress:
     """Files done / failed / skipped / running, the rate and the time left, on stderr when it is a terminal."""
+
+    TICK = 1.0  # seconds between readings of how many files are running
 
     def __init__(self, total: int, *, skipped: int, show: bool) -> None:
         self.done = self.failed = self.now = 0
         self.skipped = skipped
         self._bar = None
+        self._stop = threading.Event()
+        self._ticker: threading.Thread | None = None
         if show and total:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -148,10 +148,26 @@ class _Progress:
             self.failed += 1
         else:
             self.done += 1
+        self.now = max(self.now - 1, 0)  # it is no longer running (until the next reading)
         if self._bar is not None:
             n = self.done + self.failed
             rate = n / max(time.monotonic() - self._start, 1e-9)
             self._bar.update(self._task, advance=1, counts=self._counts(), rate=f"{rate * 60:.1f} files/min")
+
+    def watch(self, running: list[Any]) -> None:
+        """Read ``running[0]()`` (files running now) every TICK seconds while the bar is shown."""
+        if self._bar is None or self._ticker is not None:
+            return
+
+        def tick() -> None:
+            while not self._stop.wait(self.TICK):
+                try:
+                    self.running(int(running[0]()))
+                except Exception:  # noqa: BLE001 - a count the engine cannot give now is shown at the next tick
+                    pass
+
+        self._ticker = threading.Thread(target=tick, name="printprep-batch-progress", daemon=True)
+        self._ticker.start()
 
     def running(self, n: int) -> None:
         self.now = n
@@ -159,5 +175,8 @@ class _Progress:
             self._bar.update(self._task, counts=self._counts())
 
     def stop(self) -> None:
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join(timeout=5)
         if self._bar is not None:
             self._bar.stop()

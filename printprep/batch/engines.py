@@ -11,6 +11,7 @@ import functools
 import logging
 import os
 import signal
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -136,8 +137,11 @@ def _running(started: Any, seen: set[str], finished: set[str]) -> int:
     return len(_drain(started, seen) - finished)
 
 
+_DRAINING = threading.Lock()  # the progress bar's thread and the pool's loop both read the queue
+
+
 def _drain(started: Any, seen: set[str]) -> set[str]:
-    with contextlib.suppress(OSError, ValueError):
+    with _DRAINING, contextlib.suppress(OSError, ValueError):
         while not started.empty():
             seen.add(started.get())
     return seen
@@ -178,6 +182,7 @@ def dask_client(scheduler: str | None, cluster: str | None) -> Iterator[Any]:
                                                      memory_limit=share - WORKER_BASE if share else "auto", silence_logs=logging.ERROR) as lc, \
                 Client(lc) as client:
             client.run(_limit_worker_memory, share)
+            client.run(_warm_up)
             yield client
         return
     try:
@@ -188,7 +193,18 @@ def dask_client(scheduler: str | None, cluster: str | None) -> Iterator[Any]:
         daemons = [w for w, d in client.run(_is_daemon).items() if d]
         if daemons:
             raise InputError(f"{len(daemons)} of the scheduler's workers cannot run printprep: {DAEMON_WORKER}")
+        client.run(_warm_up)
         yield client
+
+
+def _warm_up() -> None:
+    """On each worker, in its main thread (``Client.run``): the libraries a task imports. PyMeshLab imported
+    in a task's thread first corrupted the heap at interpreter exit in 1 run of 10 (pipeline._later_imports);
+    imported here, tasks find it loaded, and the first file does not pay the imports."""
+    import pymeshlab  # noqa: F401
+
+    import printprep.pipeline  # noqa: F401
+    import printprep.report  # noqa: F401
 
 
 def _limit_worker_memory(limit: int | None) -> None:
