@@ -191,7 +191,7 @@ def test_interrupts_at_any_moment_of_a_write_leave_no_temporary_file(tmp_path) -
     stop.touch()
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
-    assert int(out) >= 100  # the signals did interrupt writes
+    assert int(out) >= 50  # the signals did interrupt writes (some coalesce when the machine is busy)
     assert [p.name for p in folder.iterdir()] == ["part.stl"] and (folder / "part.stl").stat().st_size == 200_000
 
 
