@@ -13,6 +13,7 @@ import multiprocessing as mp
 import os
 import pickle
 import signal
+import threading
 import traceback
 from collections.abc import Callable
 from typing import Any
@@ -58,10 +59,23 @@ def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
         os._exit(0)
 
 
+def _preload(library: str) -> None:
+    """Import the child's library here, once, so that every forked child inherits it instead of importing it
+    again (PyMeshLab: 0.2 s a child; a repair forks dozens). Only from the main thread: PyMeshLab imported
+    first in another thread corrupted the heap at exit (pipeline._later_imports); there it stays the child's."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if library == "PyMeshLab":
+        import pymeshlab  # noqa: F401
+    elif library == "libigl":
+        from igl.copyleft import cgal  # noqa: F401
+
+
 class Pending:
     """A call running in a forked child; ``result()`` waits for it."""
 
     def __init__(self, step: str, func: Callable[..., Any], *args: Any, library: str = "PyMeshLab") -> None:
+        _preload(library)
         ctx = mp.get_context("fork")
         self.step, self.library = step, library
         self._conn, child = ctx.Pipe(duplex=False)

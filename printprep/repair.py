@@ -283,7 +283,10 @@ def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tu
         steps += [(f["dilate_selection"], {})] * rings
         steps += [(f["remove_selected_faces"], {}), (f["remove_unreferenced"], {}),
                   (f["close_holes"], {"maxholesize": int(max_hole_edges), "selfintersection": True, "refinehole": False}), (f["orient"], {})]
-        out, _flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "refill"))
+        try:
+            out, _flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "refill"))
+        except BackendError:  # PyMeshLab refuses this selection (a hole it cannot close): try more rings, or leave it
+            continue
         kept = _shared_faces(mesh, out)
         changed = int(len(mesh.faces) - kept)
         check = validate(out)

@@ -228,3 +228,28 @@ def test_without_dask_the_error_says_how_to_install_it(folder, tmp_path, monkeyp
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if the cluster extra were not installed
     with pytest.raises(InputError, match=r"pip install -c requirements.lock -e '\.\[cluster\]'"):
         run_batch(folder, profile="generic-fff", out_dir=tmp_path / "o", pictures=False, quiet=True, cluster="local:2")
+
+
+def test_a_file_that_cannot_be_hashed_does_not_stop_the_batch(tmp_path, monkeypatch) -> None:
+    """Hashing for the resume record fails (as for a file the user may not read): the file still runs, and
+    with no record it is not skipped next time."""
+    import printprep.batch as batch
+    import printprep.batch.task as task_mod
+
+    real = task_mod.file_sha256
+
+    def refuse(path):
+        if Path(path).name == "locked.stl":
+            raise PermissionError(13, "Permission denied", str(path))
+        return real(path)
+
+    monkeypatch.setattr(batch, "file_sha256", refuse)
+    monkeypatch.setattr(task_mod, "file_sha256", refuse)  # the pool's workers are forked: they see it too
+    src = tmp_path / "in"
+    src.mkdir()
+    for name in ("cube.stl", "locked.stl"):
+        (src / name).write_bytes((MESHES / "trimesh_20mm-xyz-cube.stl").read_bytes())
+    for _ in range(2):
+        rows = {r["file"]: r for r in run_batch(src, profile="generic-fff", out_dir=tmp_path / "o", pictures=False, quiet=True, jobs=2)["rows"]}
+        assert rows["locked.stl"]["status"] == "printable" and rows["locked.stl"]["run"] == "done"
+    assert rows["cube.stl"]["run"] == "skipped"

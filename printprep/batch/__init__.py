@@ -17,7 +17,7 @@ from typing import Any
 from printprep.batch.engines import RETRIES, dask_client, dask_results, pool_results, worker_memory
 from printprep.batch.summary import Summary
 from printprep.batch.task import FileTask, read_record, write_sent_outputs
-from printprep.errors import Cancelled, InputError
+from printprep.errors import Cancelled, InputError, PrintprepError
 from printprep.io import INPUT_EXTENSIONS, file_sha256, output_folder
 from printprep.io.atomic import signals_interrupt
 
@@ -49,6 +49,13 @@ def up_to_date(task: FileTask, out_dir: Path, sha: str) -> dict[str, Any] | None
     return row
 
 
+def _sha256(path: Path) -> str:
+    try:
+        return file_sha256(path)
+    except OSError:  # unreadable: it runs, and its row says why
+        return ""
+
+
 def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units: str = "mm", pictures: bool = True, quiet: bool = False,
               accept_truncated: bool = False, scheduler: str | None = None, cluster: str | None = None, send_inputs: bool = False,
               force: bool = False) -> dict[str, Any]:
@@ -69,7 +76,7 @@ def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units
     tasks: list[FileTask] = []
     for f in files:
         task = FileTask(name=f.name, path=str(f.resolve()), folder=folders[f], out_dir=str(out_dir.resolve()), profile=prof, options=options)
-        row = None if force else up_to_date(task, out_dir, file_sha256(f))
+        row = None if force else up_to_date(task, out_dir, _sha256(f))
         if row is not None:
             summary.add(row)
         else:
@@ -94,9 +101,8 @@ def _run_tasks(tasks: list[FileTask], summary: Summary, progress: _Progress, run
                scheduler: str | None, cluster: str | None, send_inputs: bool) -> None:
     if tasks and (scheduler or cluster):
         with dask_client(scheduler, cluster) as client:
-            if send_inputs:
-                tasks = [_with_data(t) for t in tasks]
-            _collect(dask_results(tasks, client, running), summary, progress, running, out_dir, send_inputs)
+            _collect(dask_results(tasks, client, running, prepare=_with_data if send_inputs else None), summary, progress, running, out_dir,
+                     send_inputs)
     elif tasks:
         _collect(pool_results(tasks, jobs, running), summary, progress, running, out_dir, False)
 
@@ -104,7 +110,10 @@ def _run_tasks(tasks: list[FileTask], summary: Summary, progress: _Progress, run
 def _with_data(task: FileTask) -> FileTask:
     from dataclasses import replace
 
-    return replace(task, data=Path(task.path).read_bytes(), out_dir="")
+    try:
+        return replace(task, data=Path(task.path).read_bytes(), out_dir="")
+    except OSError:  # unreadable here: the worker's own read of the path gives its row the reason
+        return task
 
 
 def _collect(results: Any, summary: Summary, progress: _Progress, running: list[Any], out_dir: Path, sent: bool) -> None:
@@ -114,7 +123,7 @@ def _collect(results: Any, summary: Summary, progress: _Progress, running: list[
         if sent:
             try:
                 write_sent_outputs(out_dir, task.folder, result)
-            except OSError as exc:
+            except PrintprepError as exc:
                 row.update(status="failed", exit=4, verdict=f"error: its outputs could not be written here ({exc})", outputs="")
         summary.add(row)
         progress.advance(row)

@@ -57,6 +57,7 @@ def _worker_init(limit: int | None, started: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
     _STARTED = started
+    _warm_up()
     if limit:
         import resource
 
@@ -198,10 +199,12 @@ def dask_client(scheduler: str | None, cluster: str | None) -> Iterator[Any]:
 
 
 def _warm_up() -> None:
-    """On each worker, in its main thread (``Client.run``): the libraries a task imports. PyMeshLab imported
-    in a task's thread first corrupted the heap at interpreter exit in 1 run of 10 (pipeline._later_imports);
-    imported here, tasks find it loaded, and the first file does not pay the imports."""
+    """In each worker's main thread (the pool's initializer; ``Client.run`` on Dask): the libraries a task
+    imports. A Dask task runs in another thread, where PyMeshLab imported first corrupted the heap at exit in
+    1 run of 10 (pipeline._later_imports) and where the backend cannot preload it for its forked children;
+    imported here, the children inherit it and the first file does not pay the imports."""
     import pymeshlab  # noqa: F401
+    from igl.copyleft import cgal  # noqa: F401
 
     import printprep.pipeline  # noqa: F401
     import printprep.report  # noqa: F401
@@ -228,20 +231,35 @@ def allowed_failures(client: Any) -> int | None:
         return None
 
 
-def dask_results(tasks: list[FileTask], client: Any, running: list[Running], run: Callable[[FileTask], dict[str, Any]] = run_task) -> Results:
-    """One Dask task per file. The scheduler retries a task whose worker died (allowed-failures: RETRIES on
-    the LocalCluster printprep starts; a running scheduler's own setting otherwise), then fails it with
-    KilledWorker, which is that file's row."""
+WINDOW = 4  # tasks in flight per worker thread: the scheduler (and, with sent inputs, memory) holds only these
+
+
+def dask_results(tasks: list[FileTask], client: Any, running: list[Running], run: Callable[[FileTask], dict[str, Any]] = run_task,
+                 prepare: Callable[[FileTask], FileTask] | None = None) -> Results:
+    """One Dask task per file, submitted WINDOW per worker thread ahead of the results (``prepare``, e.g.
+    reading the file's bytes to send, runs at submission). The scheduler retries a task whose worker died
+    (allowed-failures: RETRIES on the LocalCluster printprep starts; a running scheduler's own setting
+    otherwise), then fails it with KilledWorker, which is that file's row."""
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
     token = os.urandom(4).hex()
-    futures = {client.submit(run, t, key=f"printprep-{token}-{i}", pure=False): t for i, t in enumerate(tasks)}
     retries = allowed_failures(client)
+    threads = max(1, sum(client.nthreads().values()))
+    queue = list(enumerate(tasks))
+    futures: dict[Any, FileTask] = {}
+
+    def submit() -> Any:
+        i, task = queue.pop(0)
+        fut = client.submit(run, prepare(task) if prepare else task, key=f"printprep-{token}-{i}", pure=False)
+        futures[fut] = task
+        return fut
+
     running[0] = lambda: sum(len(keys) for keys in client.processing().values())
+    pending = as_completed([submit() for _ in range(min(len(queue), WINDOW * threads))])
     try:
-        for fut in as_completed(futures):
-            task = futures[fut]
+        for fut in pending:
+            task = futures.pop(fut)
             try:
                 result = fut.result()
             except KilledWorker:
@@ -251,7 +269,9 @@ def dask_results(tasks: list[FileTask], client: Any, running: list[Running], run
                 row = empty_row(task.name)
                 row.update(verdict=f"error: the cluster failed this file ({type(exc).__name__}: {exc})", exit=5)
                 result = {"row": row, "record": None, "files": {}}
-            yield task, result
             fut.release()
+            if queue:
+                pending.add(submit())
+            yield task, result
     finally:
         client.cancel(list(futures))

@@ -73,17 +73,24 @@ def run_task(task: FileTask) -> dict[str, Any]:
         if multiprocessing.current_process().daemon:
             row.update(verdict=f"error: {DAEMON_WORKER}", exit=1)
             return {"row": row, "record": None, "files": {}}
-        if task.data is not None:
-            scratch = Path(tempfile.mkdtemp(prefix="printprep-batch-"))
-            src = scratch / "in" / task.name
-            src.parent.mkdir()
-            src.write_bytes(task.data)
-            out_dir = scratch / "out"
-            out_dir.mkdir()
-            sha = hashlib.sha256(task.data).hexdigest()
-        else:
-            src, out_dir = Path(task.path), Path(task.out_dir)
-            sha = file_sha256(src) if src.is_file() else ""
+        try:
+            if task.data is not None:
+                scratch = Path(tempfile.mkdtemp(prefix="printprep-batch-"))
+                src = scratch / "in" / task.name
+                src.parent.mkdir()
+                src.write_bytes(task.data)
+                out_dir = scratch / "out"
+                out_dir.mkdir()
+                sha = hashlib.sha256(task.data).hexdigest()
+            else:
+                src, out_dir = Path(task.path), Path(task.out_dir)
+                sha = file_sha256(src) if src.is_file() else ""
+        except OSError as exc:  # unreadable, or no room for the worker's copy: the job's own checks say which
+            if scratch is None:
+                src, out_dir, sha = Path(task.path), Path(task.out_dir), ""
+            else:
+                row.update(verdict=f"error: the worker could not hold its copy of the file ({exc.strerror or exc})", exit=4)
+                return {"row": row, "record": None, "files": {}}
         _run(task, src, out_dir, row, sha)
         if scratch is not None:  # the messages name the file, not the worker's scratch copy
             row["verdict"] = row["verdict"].replace(str(src), task.path)
