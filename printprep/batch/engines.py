@@ -174,11 +174,23 @@ def dask_client(scheduler: str | None, cluster: str | None) -> Iterator[Any]:
             raise InputError(f"--cluster {cluster}: expected local:N, N workers on this machine (e.g. local:2)")
         n = int(count)
         share = worker_memory(n)
-        settings = {"distributed.worker.daemon": False, "distributed.scheduler.allowed-failures": RETRIES,
-                    # a worker holds only the file it runs: a worker's death is then charged to that file alone
-                    # (with the default 1.1 a queued neighbour was charged too, and reported as a killer)
-                    "distributed.scheduler.worker-saturation": 1.0,
-                    "distributed.worker.memory.terminate": 0.98}
+        settings = {
+            "distributed.worker.daemon": False,  # printprep forks a child per library call
+            "distributed.scheduler.allowed-failures": RETRIES,
+            # a worker holds only the file it runs: a worker's death is then charged to that file alone
+            # (with the default 1.1 a queued neighbour was charged too, and reported as a killer)
+            "distributed.scheduler.worker-saturation": 1.0,
+            "distributed.worker.memory.terminate": 0.98,
+            # the job in a worker as in the pool (measured on 30 parts with pictures: 22.3 s -> 19.6 s, the pool
+            # 17.2 s): no stack sampling every 10 ms, no 20 ms event-loop tick; no MALLOC_TRIM_THRESHOLD_ (it would
+            # hand freed memory back at once and turn printprep.keep_freed_memory off) nor 1-thread BLAS limits
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.tick.interval": "1s",
+            "distributed.worker.memory.monitor-interval": "1s",
+            "distributed.admin.system-monitor.interval": "2s",
+            "distributed.admin.system-monitor.gil.enabled": False,
+            "distributed.nanny.pre-spawn-environ": {},
+        }
         with dask.config.set(settings), LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                                      memory_limit=share - WORKER_BASE if share else "auto", silence_logs=logging.ERROR) as lc, \
                 Client(lc) as client:
@@ -205,6 +217,11 @@ def _warm_up() -> None:
     imported here, the children inherit it and the first file does not pay the imports."""
     import pymeshlab  # noqa: F401
     from igl.copyleft import cgal  # noqa: F401
+
+    from printprep import keep_freed_memory, no_huge_pages
+
+    no_huge_pages()  # what the CLI does at start (a forked pool worker has it from its parent already)
+    keep_freed_memory()
 
     import printprep.pipeline  # noqa: F401
     import printprep.report  # noqa: F401
