@@ -216,16 +216,10 @@ def _climb(mesh: Mesh, val: Validation, steps: list[RepairStep], options: dict[s
 
 def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say: Any) -> tuple[Mesh, Validation] | None:
     """The winding step on the input as it came, as one soup of faces: the region its faces wind around."""
-    from printprep.winding import winding_solid
-
     say("repair: rebuilding from the faces as a soup")
-    try:
-        out, changes = winding_solid(mesh)
-    except BackendError:  # CGAL refuses: the ladder's answer stands
+    if (found := _winding_of(mesh, openings_count=False)) is None:
         return None
-    if changes["crossing_pairs"] == 0 or len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
-        return None
-    changes = {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+    out, changes = found
     new_val = validate(out)
     action = (f"rebuilt from a soup: its open pieces cross ({changes['crossing_pairs']:,} crossing face pairs), so the solid is the "
               f"region the faces wind around ({changes['openings_closed']:,} openings closed, {changes['faces_split']:,} faces split, "
@@ -246,20 +240,27 @@ def _refuse_soup(mesh: Mesh) -> None:
         )
 
 
-def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, Any]] | None:
+    """The winding solid of ``mesh`` with its counts (and the volumes before and after), or None when CGAL
+    refuses the faces, when there is nothing the arrangement resolves (no crossing pair; with
+    ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant."""
     from printprep.winding import winding_solid
 
-    if val.count("self_intersections") == 0:
-        return None
     try:
         out, changes = winding_solid(mesh)
     except BackendError:  # CGAL refuses faces that rounding left degenerate: the later steps (and --wrap) remain
         return None
-    if changes["crossing_pairs"] == 0 and changes["openings_closed"] == 0:
+    if changes["crossing_pairs"] == 0 and (not openings_count or changes["openings_closed"] == 0):
         return None  # nothing the arrangement can resolve (PyMeshLab's test sees near-touching faces only)
     if len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
-        return None  # the faces wind around little of the part: not the solid meant (the wrap remains)
-    changes = {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+        return None  # the faces wind around little of the part (the wrap remains)
+    return out, {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+
+
+def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    if val.count("self_intersections") == 0 or (found := _winding_of(mesh, openings_count=True)) is None:
+        return None
+    out, changes = found
     action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "
               f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed)")
     return "winding", action, out, changes

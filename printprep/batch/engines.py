@@ -58,10 +58,7 @@ def _worker_init(limit: int | None, started: Any) -> None:
     _die_with_parent()
     _STARTED = started
     _warm_up()
-    if limit:
-        import resource
-
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    _limit_worker_memory(limit)
 
 
 _STARTED: Any = None
@@ -228,6 +225,7 @@ def _warm_up() -> None:
 
 
 def _limit_worker_memory(limit: int | None) -> None:
+    """An address-space limit for this worker (the pool's; the LocalCluster's through ``Client.run``)."""
     if limit:
         import resource
 
