@@ -21,7 +21,7 @@ from printprep import backend
 from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas, face_tetrahedra
 
-__all__ = ["scan_check", "open_scan_check", "Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
+__all__ = ["scan_check", "open_scan_check", "cloud_verdict", "Check", "Validation", "PendingValidation", "validate", "start_validation", "edge_topology", "shell_labels", "shell_volumes", "SCHEMA_VERSION", "DEGENERATE_AREA"]
 
 SCHEMA_VERSION = "printprep.validation/2"  # 2: metrics.holes (boundary loops, counted in-process) replaced holes_pymeshlab
 DEGENERATE_AREA = 1e-12  # x diagonal^2: faces with less area are degenerate
@@ -158,6 +158,19 @@ def open_scan_check(stats: dict[str, Any], base: bool) -> Check | None:
         + (" (closed across the opening, as asked with --base)" if base else ""),
         "give --base to close it with a back across the opening (a relief, a bust), or scan the other sides",
     )
+
+
+def cloud_verdict(part: Mesh, stats: dict[str, Any], mm_per_unit: float, *, base: bool = False) -> tuple[Validation, Check | None]:
+    """The verdict on a mesh made from a cloud (``MCAResult.stats``), as ``printprep mesh`` gives it: every check,
+    the scan's fidelity when the solid rules measured it, and the one-view check apart (None for a cloud scanned
+    from every side): when it fails, nothing is written for the cloud."""
+    val = validate(part)
+    if "fidelity" in stats:
+        val.checks.append(scan_check(stats["fidelity"], mm_per_unit))
+    one_view = open_scan_check(stats, base)
+    if one_view is not None and one_view.passed:
+        val.checks.append(one_view)
+    return val, one_view
 
 
 def validate(mesh: Mesh, *, self_intersections: bool = True) -> Validation:

@@ -75,7 +75,7 @@ def kitten_report() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         result = run_job(Job(input=KITTEN, profile=load_profile("prusa-mk4"), out_dir=Path(tmp), scale=60.0, report=False, export=False))
-    _, pngs = build_report(result, pictures=True)
+    _, pngs, _ = build_report(result, pictures=True)
     _stack([pngs["overhang"], pngs["thickness"]], OUT / "kitten-report.png")
 
 

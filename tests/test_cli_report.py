@@ -161,7 +161,9 @@ def test_report_pictures_and_self_contained_html(kitten_run) -> None:
     _, out = kitten_run
     html = (out / "kitten.report.html").read_text()
     assert not re.search(r"(src|href)\s*=\s*['\"](?!data:)", html), "external reference"
-    assert "http://" not in html and "https://" not in html
+    # the only address in the page is the XHTML namespace three.js names in createElementNS (an identifier, never
+    # fetched); test_view checks in a real browser that the page loads nothing
+    assert set(re.findall(r"https?://[^\s\"'<>)]*", html)) <= {"http://www.w3.org/1999/xhtml"}
     pngs = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", html)
     assert len(pngs) == 4  # views, overhang, thickness, deviation
     for data in pngs:

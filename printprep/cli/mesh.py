@@ -35,7 +35,7 @@ from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
 from printprep.simplify import simplify
 from printprep.units import to_mm_factor
-from printprep.validate import open_scan_check, scan_check, validate
+from printprep.validate import cloud_verdict, validate
 
 ALPHA_HELP = (
     "auto (default: a closed solid), median (the paper), all-points, one-region, qX (a quantile, e.g. q0.9), "
@@ -101,15 +101,10 @@ def mesh(
             status("simplifying")
             part, simplified = simplify(part, tolerance=tolerance, max_faces=max_faces)
         status("checking the result")
-        val = validate(part)
-        if "fidelity" in res.stats:
-            val.checks.append(scan_check(res.stats["fidelity"], factor))
-        one_view = open_scan_check(res.stats, base)
+        val, one_view = cloud_verdict(part, res.stats, factor, base=base)
         if one_view is not None and not one_view.passed:  # no lump is written for a one-sided scan
             warn(res.warnings)
             raise NotPrintable(f"{cloud}: {one_view.detail}; nothing was written ({one_view.advice})")
-        if one_view is not None:
-            val.checks.append(one_view)
         write_mesh(part, output, kind)
     spec = res.spectrum
     if cleaned is not None:

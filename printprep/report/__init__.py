@@ -100,9 +100,10 @@ def _deviation(mesh: Mesh, reference: np.ndarray, tolerance: float) -> dict[str,
     return deviation(mesh, reference, tolerance_mm=tolerance)
 
 
-def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses | None = None) -> tuple[dict[str, Any], dict[str, bytes]]:
-    """(report dict, pictures name -> PNG bytes). ``analyses`` made beforehand (while PyMeshLab
-    validated) are used when they were made on this result's mesh."""
+def build_report(result: JobResult, *, pictures: bool = True,
+                 analyses: Analyses | None = None) -> tuple[dict[str, Any], dict[str, bytes], dict[str, Any] | None]:
+    """(report dict, pictures name -> PNG bytes, the 3D view's data or None without pictures). ``analyses``
+    made beforehand (while PyMeshLab validated) are used when they were made on this result's mesh."""
     t0 = time.perf_counter()
     job, prof, mesh = result.job, result.job.profile, result.mesh
     val = result.validation
@@ -167,11 +168,14 @@ def build_report(result: JobResult, *, pictures: bool = True, analyses: Analyses
         "timings_s": dict(result.timings),
     }
     pngs: dict[str, bytes] = {}
+    viewer = None
     if pictures:
         pngs = _pictures(result, small, over, thick, dev)
+        viewer = _viewer(result, small, over, thick)
     report["timings_s"]["report"] = time.perf_counter() - t0
     report["pictures"] = sorted(pngs)
-    return report, pngs
+    report["viewer"] = None if viewer is None else {"faces": viewer["faces"], "layers": sorted(viewer["layers"])}
+    return report, pngs, viewer
 
 
 def reference_points(job: Any, cloud: Any, transform: Any) -> np.ndarray | None:
@@ -218,20 +222,43 @@ def _counts(val: Any) -> dict[str, Any]:
     return out
 
 
-def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
-    prof, mesh = result.job.profile, result.mesh
+def _face_values(mesh: Mesh, pic: Mesh, over: dict[str, Any], thick: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The overhang flag and the wall thickness (mm) of each face of ``pic``, the analysis copy of ``mesh``."""
     centroids = pic.vertices[pic.faces].mean(axis=1)
-    out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
     if len(pic.faces) == len(mesh.faces):
         over_faces = over["per_face"].astype(float)
     else:
         src = mesh.vertices[mesh.faces].mean(axis=1)
         over_faces = _face_values_from_points(centroids, src, over["per_face"].astype(float))
+    walls = None if thick is None else _face_values_from_points(centroids, thick["points"], thick["thickness_mm"])
+    return over_faces, walls
+
+
+def _viewer(result: JobResult, pic: Mesh, over: dict[str, Any], thick: dict[str, Any] | None) -> dict[str, Any]:
+    """The 3D view's data: the analysis copy with its face layers, as base64, and its caption."""
+    from printprep.printer import THICKNESS_FACES
+    from printprep.view.embed import face_layers, viewer_payload
+
+    prof, mesh = result.job.profile, result.mesh
+    over_faces, walls = _face_values(mesh, pic, over, thick)
+    layers = face_layers(over_faces, walls, prof.min_wall_mm)
+    caption = (f"The part, {len(pic.faces):,} faces" + ("." if len(pic.faces) == len(mesh.faces) else
+               f" (its {len(mesh.faces):,} faces decimated to at most {THICKNESS_FACES:,} for the view and the wall measure)."))
+    labels = {"overhang": f"overhangs over {prof.overhang_angle_deg:g}° (red)"}
+    if "thickness" in layers:
+        labels["thickness"] = f"wall thickness (red: 0 mm, yellow: {prof.min_wall_mm:g} mm, green: {2 * prof.min_wall_mm:g} mm and over)"
+    return {"payload": viewer_payload(pic, layers), "caption": caption, "layers": labels, "faces": len(pic.faces)}
+
+
+def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
+    prof, mesh = result.job.profile, result.mesh
+    centroids = pic.vertices[pic.faces].mean(axis=1)
+    out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
+    over_faces, walls = _face_values(mesh, pic, over, thick)
     out["overhang"] = render_views(pic, profile=prof, face_values=over_faces, cmap="coolwarm", vmin=0, vmax=1,
                                    label=f"needs support (> {prof.overhang_angle_deg:g} deg)", title="overhangs (red)")
-    if thick is not None:
-        values = _face_values_from_points(centroids, thick["points"], thick["thickness_mm"])
-        out["thickness"] = render_views(pic, profile=prof, face_values=values, cmap="RdYlGn", vmin=0, vmax=2 * prof.min_wall_mm,
+    if walls is not None:
+        out["thickness"] = render_views(pic, profile=prof, face_values=walls, cmap="RdYlGn", vmin=0, vmax=2 * prof.min_wall_mm,
                                         label="wall thickness (mm)", title=f"wall thickness (red: under {prof.min_wall_mm:g} mm)")
     if dev is not None:
         values = _face_values_from_points(centroids, dev["points"], dev["distance_mm"])
@@ -243,10 +270,10 @@ def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str
 def write_report(result: JobResult, html_path: Path, *, pictures: bool = True, analyses: Analyses | None = None) -> list[Path]:
     """Write ``<name>.html`` (images embedded) and ``<name>.json`` beside it, atomically."""
     html_path = Path(html_path)
-    report, pngs = build_report(result, pictures=pictures, analyses=analyses)
+    report, pngs, viewer = build_report(result, pictures=pictures, analyses=analyses)
     json_path = html_path.with_suffix(".json")
     embedded = {k: base64.b64encode(v).decode("ascii") for k, v in pngs.items()}
-    page, record = render_html(report, embedded), dumps(report)  # both made before either is written
+    page, record = render_html(report, embedded, viewer), dumps(report)  # both made before either is written
     with atomic_output(json_path) as tmp:
         tmp.write_text(record)
     with atomic_output(html_path) as tmp:

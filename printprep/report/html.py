@@ -50,7 +50,8 @@ def _img(embedded: dict[str, str], key: str, alt: str) -> str:
     return f"<figure><img alt='{escape(alt)}' src='data:image/png;base64,{embedded[key]}'><figcaption class='sub'>{escape(alt)}</figcaption></figure>"
 
 
-def render_html(r: dict[str, Any], embedded: dict[str, str]) -> str:
+def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, Any] | None = None) -> str:
+    """The page; ``viewer``: the 3D view's data (``report._viewer``), inlined with the viewer's script."""
     v, g, p = r["verdict"], r["geometry"], r["printability"]
     parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>printprep QA report: {escape(str(r['input'].get('file', '')))}</title>",
              f"<style>{CSS}</style></head><body><main>"]
@@ -71,6 +72,10 @@ def render_html(r: dict[str, Any], embedded: dict[str, str]) -> str:
                      ("thickness", "wall thickness"), ("deviation", "deviation from the scan")):
         parts.append(_img(embedded, key, alt))
     parts.append("</div>")
+    if viewer is not None:
+        from printprep.view.embed import viewer_html
+
+        parts.append(viewer_html(viewer["payload"], viewer["caption"], viewer["layers"]))
     parts.append("<h2>Printability</h2><div class='grid'>")
     pl = p["placement"]
     fit_rows = [("fits", p["fits"]), ("part size (mm)", pl["size_mm"]), ("available (mm)", pl["available_mm"]),

@@ -1,0 +1,309 @@
+"""What ``printprep view`` serves: a cloud triangulated once, meshed at whatever alpha the page asks for
+(one at a time, on a worker thread, so the server always answers), and the chosen mesh written as
+``printprep mesh`` writes it.
+
+The page asks for an alpha as text, a rule (auto, median, all-points, one-region) or a radius, with the
+solid or the paper's surface; the explorer meshes it exactly as ``printprep mesh CLOUD --alpha TEXT`` does
+(same preparation, same ``extract``, same writer, same checks), so the command it shows reproduces the file.
+"""
+
+from __future__ import annotations
+
+import shlex
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from printprep.errors import InputError, PrintprepError
+from printprep.mesh import Mesh
+from printprep.view.payload import centre_of, mesh_payload, points_payload
+
+__all__ = ["Explorer", "Job", "KEEP", "RULES"]
+
+KEEP = 8  # meshes kept for the page (the latest ones); an older one is meshed again when asked for
+RULES = ("auto", "median", "all-points", "one-region")  # the marks on the slider besides the ladder's rungs
+SLIDER_STEPS = 1000
+
+
+@dataclass
+class Job:
+    id: int
+    alpha: str
+    solid: bool
+    state: str = "queued"  # queued, running, done, failed, superseded
+    message: str = ""
+    started: float = 0.0
+    seconds: float = 0.0
+    figures: dict[str, Any] = field(default_factory=dict)
+    part: Mesh | None = None
+    payload: bytes = b""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"id": self.id, "alpha": self.alpha, "solid": self.solid, "state": self.state, "message": self.message,
+                "seconds": round(self.seconds, 3), "figures": self.figures}
+
+
+class Explorer:
+    """One input (a cloud, or a mesh to look at), its analysis, and the meshes the page asked for."""
+
+    def __init__(self, source: Path, output: Path, *, units: str = "mm", max_points: int | None = None, voxel: float | None = None) -> None:
+        from printprep.units import to_mm_factor
+
+        self.source, self.output = Path(source), Path(output)
+        self.units, self.max_points, self.voxel = units, max_points, voxel
+        self.factor = to_mm_factor(units)
+        self.stage = "reading the input"
+        self.error = ""
+        self.kind = "cloud"
+        self.analysis: Any = None
+        self.points: np.ndarray | None = None
+        self.centre = np.zeros(3)
+        self.marks: dict[str, Any] = {}
+        self.mesh_view: Job | None = None  # a mesh input: the one thing to show
+        self._jobs: OrderedDict[int, Job] = OrderedDict()
+        self._queue: list[Job] = []
+        self._lock = threading.Condition()
+        self._next = 1
+        self._closed = False
+        self._worker = threading.Thread(target=self._work, name="printprep-view", daemon=True)
+
+    # ---------------------------------------------------------------- life
+    def start(self) -> None:
+        """Read and triangulate the input on the worker thread, then mesh the default (auto) first."""
+        with self._lock:
+            self._queue.append(self._new_job("auto", True, "prepare"))
+        self._worker.start()
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._lock.notify_all()
+
+    def _new_job(self, alpha: str, solid: bool, state: str = "queued") -> Job:
+        job = Job(self._next, alpha, solid, state)
+        self._next += 1
+        self._jobs[job.id] = job
+        while len(self._jobs) > KEEP + 4:
+            self._jobs.popitem(last=False)
+        return job
+
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                while not self._queue and not self._closed:
+                    self._lock.wait()
+                if self._closed:
+                    return
+                job = self._queue.pop(0)
+                job.state, job.started = "running", time.perf_counter()
+            try:
+                if self.analysis is None and self.mesh_view is None:
+                    self._prepare()
+                if self.kind == "mesh":
+                    job.state = "superseded"
+                    continue
+                self._mesh(job)
+                job.state = "done"
+            except PrintprepError as exc:
+                job.state, job.message = "failed", str(exc)
+                if self.analysis is None:
+                    self.error = str(exc)
+            except MemoryError:
+                job.state, job.message = "failed", "out of memory; start printprep view with --max-points or --voxel"
+            except Exception as exc:  # noqa: BLE001 - the page gets one line; the terminal the detail
+                import traceback
+
+                traceback.print_exc()
+                job.state, job.message = "failed", f"internal error ({type(exc).__name__}); see the terminal"
+                if self.analysis is None and self.mesh_view is None:
+                    self.error = job.message
+            finally:
+                job.seconds = time.perf_counter() - job.started
+                self._drop_old()
+
+    def _drop_old(self) -> None:
+        with self._lock:
+            done = [j for j in self._jobs.values() if j.payload]
+            for j in done[:-KEEP]:
+                j.part, j.payload = None, b""
+
+    # ---------------------------------------------------------------- the input
+    def _prepare(self) -> None:
+        from printprep.io import read_input
+        from printprep.mca import analyse, prepare_points
+
+        mesh, cloud, _ = read_input(self.source)
+        if mesh is not None:
+            self.kind = "mesh"
+            self.stage = "checking the mesh"
+            part = Mesh(mesh.vertices * self.factor, mesh.faces, mesh.name)
+            self.centre = centre_of(part.vertices)
+            job = Job(0, "", False, "done", figures=self._figures(part, None), part=part)
+            job.payload = mesh_payload(part, centre=self.centre)
+            self.mesh_view = job
+            self.stage = "ready"
+            return
+        assert cloud is not None
+        points, _ = prepare_points(cloud.points, max_points=self.max_points, voxel=self.voxel)
+        self.points = points
+        self.centre = centre_of(points * self.factor)
+        self.analysis = analyse(points, progress=self._say, carving=True, alpha="auto")
+        self.marks = self._marks()
+        self.stage = "ready"
+
+    def _say(self, message: str) -> None:
+        self.stage = message
+
+    def _marks(self) -> dict[str, Any]:
+        from printprep.mca.alpha import resolve_alpha
+
+        an = self.analysis
+        spec = an.spec
+        ascending = spec.radii[::-1]  # the slider's steps: SLIDER_STEPS quantiles of the radii, each step passes as many simplices
+        steps = ascending[np.round(np.linspace(0, len(ascending) - 1, SLIDER_STEPS + 1)).astype(int)]
+        marks: dict[str, Any] = {"min": repr(float(spec.min)), "max": repr(float(spec.max)), "rules": {}, "rungs": [],
+                                 "steps": [float(x) for x in steps]}
+        for rule in RULES[1:]:
+            try:
+                marks["rules"][rule] = float(resolve_alpha(rule, an.tri, an.dual, spec, an.spacing)[0])
+            except PrintprepError:
+                continue
+        return marks
+
+    # ---------------------------------------------------------------- meshing
+    def request(self, alpha: str, solid: bool) -> Job:
+        """Queue a mesh; a request still queued (not yet started) gives way to this one."""
+        from printprep.mca.alpha import parse_alpha
+
+        text = str(alpha).strip()
+        parse_alpha(text)  # a bad value is an error now, not a job
+        with self._lock:
+            for job in self._jobs.values():
+                if job.alpha == text and job.solid == solid and job.payload and job.state == "done":
+                    return job
+            for job in self._queue:
+                job.state = "superseded"
+            job = self._new_job(text, solid)
+            self._queue[:] = [job]
+            self._lock.notify_all()
+            return job
+
+    def _mesh(self, job: Job) -> None:
+        from printprep.mca import extract
+        from printprep.mca.alpha import parse_alpha
+
+        alpha = parse_alpha(job.alpha)
+        res = extract(self.analysis, alpha=alpha, solid=job.solid, progress=self._progress(job), name=self.source.stem)
+        part = Mesh(res.mesh.vertices * self.factor, res.mesh.faces, self.source.stem)
+        job.message = "checking the result"
+        job.figures = self._figures(part, res)
+        job.figures["alpha_value"] = float(res.alpha)
+        job.figures["rule"] = res.rule
+        if res.rule == "auto" and "ladder" in res.stats:
+            self.marks["rules"]["auto"] = float(res.alpha)
+            self.marks["rungs"] = [float(r["alpha"]) for r in res.stats["ladder"] if not r.get("sealing")]
+        job.part = part
+        job.payload = mesh_payload(part, centre=self.centre)
+        job.message = ""
+
+    def _progress(self, job: Job) -> Any:
+        def say(message: str) -> None:
+            job.message = message
+
+        return say
+
+    def _figures(self, part: Mesh, res: Any) -> dict[str, Any]:
+        from printprep.validate import cloud_verdict
+
+        val, one_view = cloud_verdict(part, res.stats if res is not None else {}, self.factor, base=False)
+        figures: dict[str, Any] = {
+            "faces": len(part.faces),
+            "shells": val.metrics["shells"],
+            "watertight": val.count("boundary_edges") == 0 and val.count("non_manifold_edges") == 0,
+            "printable": val.printable and (one_view is None or one_view.passed),
+            "failed": [c.name for c in val.failed] + ([one_view.name] if one_view is not None and not one_view.passed else []),
+            "volume_mm3": float(val.metrics["volume_mm3"]),
+            "size_mm": [float(x) for x in val.metrics["size_mm"]],
+        }
+        if res is not None and "fidelity" in res.stats:
+            fid = res.stats["fidelity"]
+            figures["fidelity"] = {"points": int(fid["points"]), "within": int(fid["points"] - fid["points_off"]),
+                                   "tolerance_mm": float(fid["tolerance"] * self.factor), "unscanned_share": float(fid["unscanned_share"])}
+        return figures
+
+    # ---------------------------------------------------------------- what the page reads
+    def job(self, job_id: int) -> Job:
+        with self._lock:
+            if job_id == 0 and self.mesh_view is not None:
+                return self.mesh_view
+            if job_id not in self._jobs:
+                raise InputError(f"no mesh {job_id} here (the page keeps the latest {KEEP}); move the slider again")
+            return self._jobs[job_id]
+
+    def state(self) -> dict[str, Any]:
+        with self._lock:
+            latest = next((j for j in reversed(self._jobs.values()) if j.state in ("queued", "running", "prepare", "done")), None)
+            busy = any(j.state in ("queued", "running", "prepare") for j in self._jobs.values())
+        an = self.analysis
+        return {
+            "kind": self.kind, "source": self.source.name, "output": str(self.output), "units": self.units,
+            "stage": self.stage if self.analysis is None and self.mesh_view is None else ("working" if busy else "ready"),
+            "error": self.error, "ready": an is not None or self.mesh_view is not None, "busy": busy,
+            "points": 0 if an is None else len(an.points), "planar": bool(an.planar) if an is not None else False,
+            "spectrum": None if an is None else {"min": float(an.spec.min), "median": float(an.spec.median), "max": float(an.spec.max)},
+            "marks": self.marks, "latest": None if latest is None else latest.to_dict(),
+            "mesh": None if self.mesh_view is None else self.mesh_view.to_dict(),
+        }
+
+    def points_bytes(self) -> bytes:
+        if self.points is None:
+            raise InputError("this input has no points to show (a mesh)")
+        return points_payload(self.points * self.factor, self.centre)
+
+    def command(self, job: Job, output: Path | None = None) -> str:
+        """The ``printprep mesh`` command that writes what ``job`` shows."""
+        from printprep.mca.algorithm import uses_solid
+        from printprep.mca.alpha import parse_alpha
+
+        args = ["printprep", "mesh", str(self.source), "-o", str(output or self.output), "--alpha", job.alpha]
+        if uses_solid(parse_alpha(job.alpha), None) != job.solid:
+            args.append("--solid" if job.solid else "--paper")
+        if self.units != "mm":
+            args += ["--units", self.units]
+        if self.max_points is not None:
+            args += ["--max-points", str(self.max_points)]
+        if self.voxel is not None:
+            args += ["--voxel", repr(self.voxel)]
+        return shlex.join(args)
+
+    # ---------------------------------------------------------------- export
+    def export_target(self, name: str | None) -> Path:
+        """The output the command was started with, or ``name``: a plain file name (no folder) inside its folder,
+        with a mesh extension. Nothing else the page sends becomes a path."""
+        if not name:
+            return self.output
+        if name != Path(name).name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name:
+            raise InputError(f"{name!r}: give a file name inside {self.output.parent or '.'}, not a path")
+        target = self.output.parent / name
+        if target.suffix.lower() not in (".stl", ".3mf", ".ply", ".obj", ".off"):
+            raise InputError(f"{name!r}: the name must end in .stl, .3mf, .ply, .obj or .off")
+        return target
+
+    def export(self, job_id: int, name: str | None = None) -> dict[str, Any]:
+        from printprep.io import check_output_path, write_mesh
+
+        job = self.job(job_id)
+        if self.kind != "cloud":
+            raise InputError("a mesh given to view is shown as it is; there is nothing to write")
+        if job.state != "done" or job.part is None:
+            raise InputError("that mesh is not ready (or no longer kept); wait for it, or move the slider again")
+        target = check_output_path(self.export_target(name), inputs=[self.source])
+        if "one_view" in job.figures.get("failed", []):
+            raise InputError(f"{self.source.name} was scanned from one side: printprep mesh writes nothing for it without --base")
+        write_mesh(job.part, target)  # the format from the extension, as printprep mesh takes it
+        return {"wrote": str(target), "command": self.command(job, target), "faces": len(job.part.faces)}
