@@ -9,6 +9,7 @@ renamed them in bulk once (the project pins its version in pyproject.toml).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import pickle
@@ -69,6 +70,14 @@ def _preload(library: str) -> None:
         import pymeshlab  # noqa: F401
     elif library == "libigl":
         from igl.copyleft import cgal  # noqa: F401
+
+
+def die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when its parent ends, however it ends (no orphan goes on working)."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 class Pending:

@@ -5,7 +5,9 @@
 - kitten-solid.png: the bundled kitten scan (examples/kitten.xyz, 5,210 points) and the solid `run` makes;
 - kitten-report.png: the QA report's overhang and wall-thickness pictures of it on a Prusa MK4;
 - kitten-alphas.png: `printprep alphas --preview`, the candidates side by side;
-- partial-bunny.png: the Open3D bunny (tests/data), whose base was never scanned, carved and sealed.
+- partial-bunny.png: the Open3D bunny (tests/data), whose base was never scanned, carved and sealed;
+- view-kitten.png: the page of `printprep view` on the kitten, the paper's median surface with its points, in
+  Debian's headless Chromium (scripts/install-browser; skipped without it).
 """
 
 from __future__ import annotations
@@ -97,10 +99,60 @@ def partial_bunny() -> None:
     _stack(panels, OUT / "partial-bunny.png")
 
 
+def _until(driver: object, script: str, timeout: float = 120) -> None:
+    import time
+
+    end = time.time() + timeout
+    while not driver.execute_script(script):  # type: ignore[attr-defined]
+        if time.time() > end:
+            raise SystemExit(f"view-kitten.png: the page did not get there: {script}")
+        time.sleep(0.2)
+
+
+def view_kitten() -> None:
+    import shutil
+    import threading
+    import time
+
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    from printprep.view import Explorer, make_server
+
+    if not (shutil.which("chromium") and shutil.which("chromedriver")):
+        print("view-kitten.png: skipped (no chromium; scripts/install-browser)")
+        return
+    os.chdir(ROOT)  # the page shows the command as a user in the project's folder would type it (nothing is written)
+    explorer = Explorer(KITTEN.relative_to(ROOT), Path("kitten.stl"))
+    server = make_server(explorer)
+    explorer.start()
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    options = webdriver.ChromeOptions()
+    for flag in ("--headless=new", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                 "--disable-background-networking", "--window-size=1400,840"):
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
+    try:
+        driver.get(f"http://127.0.0.1:{server.server_address[1]}/")
+        shown = "return window.printprepPage && window.printprepPage.shownJob !== null && window.printprepPage.shownJob === window.printprepPage.wantedJob"
+        _until(driver, shown)
+        driver.execute_script("document.querySelector('input[value=paper]').click();")
+        time.sleep(0.5)
+        driver.execute_script("[...document.querySelectorAll('#marks button')].find(b => b.textContent === 'median').click();"
+                              "document.getElementById('points').click();")
+        time.sleep(0.5)
+        _until(driver, shown + " && document.getElementById('f-alpha').textContent.startsWith('median')")
+        driver.save_screenshot(str(OUT / "view-kitten.png"))
+    finally:
+        driver.quit()
+        server.shutdown()
+        explorer.close()
+
+
 def main() -> None:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     OUT.mkdir(parents=True, exist_ok=True)
-    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny):
+    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, view_kitten):
         make()
         print(f"made {make.__name__}")
 

@@ -17,6 +17,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from printprep.backend import die_with_parent
 from printprep.batch.task import DAEMON_WORKER, FileTask, empty_row, run_task
 from printprep.errors import InputError
 
@@ -55,21 +56,13 @@ def _worker_init(limit: int | None, started: Any) -> None:
     which becomes that file's row)."""
     global _STARTED
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
+    die_with_parent()  # the batch's end, however it ends, ends its workers
     _STARTED = started
     _warm_up()
     _limit_worker_memory(limit)
 
 
 _STARTED: Any = None
-
-
-def _die_with_parent() -> None:
-    """Linux: this worker gets SIGKILL when the batch's process ends, however it ends (no orphan goes on)."""
-    import ctypes
-
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def _pool_task(task: FileTask, run: Callable[[FileTask], dict[str, Any]]) -> dict[str, Any]:

@@ -49,7 +49,12 @@ class Job:
 
 
 class Explorer:
-    """One input (a cloud, or a mesh to look at), its analysis, and the meshes the page asked for."""
+    """One input (a cloud, or a mesh to look at), its analysis, and the meshes the page asked for.
+
+    The analysis lives in a child process (``_engine``, forked), which reads the input, triangulates it once
+    and meshes each alpha asked for; a thread here sends it one request at a time and waits on the pipe, so
+    the server's threads never wait for the geometry (in a thread, Qhull and the readers held the interpreter
+    for seconds: /api/state once took 6.6 s to answer during a 270k-point triangulation)."""
 
     def __init__(self, source: Path, output: Path, *, units: str = "mm", max_points: int | None = None, voxel: float | None = None) -> None:
         from printprep.units import to_mm_factor
@@ -60,7 +65,7 @@ class Explorer:
         self.stage = "reading the input"
         self.error = ""
         self.kind = "cloud"
-        self.analysis: Any = None
+        self.info: dict[str, Any] | None = None  # what the engine says of the input once prepared
         self.points: np.ndarray | None = None
         self.centre = np.zeros(3)
         self.marks: dict[str, Any] = {}
@@ -71,10 +76,19 @@ class Explorer:
         self._next = 1
         self._closed = False
         self._worker = threading.Thread(target=self._work, name="printprep-view", daemon=True)
+        self._conn: Any = None
+        self._proc: Any = None
 
     # ---------------------------------------------------------------- life
     def start(self) -> None:
-        """Read and triangulate the input on the worker thread, then mesh the default (auto) first."""
+        """Start the engine; it reads and triangulates the input, then meshes the default (auto) first."""
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_engine, args=(child, self.source, self.factor, self.max_points, self.voxel), name="printprep-view-engine")
+        self._proc.start()
+        child.close()
         with self._lock:
             self._queue.append(self._new_job("auto", True, "prepare"))
         self._worker.start()
@@ -83,6 +97,9 @@ class Explorer:
         with self._lock:
             self._closed = True
             self._lock.notify_all()
+        if self._proc is not None and self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join()
 
     def _new_job(self, alpha: str, solid: bool, state: str = "queued") -> Job:
         job = Job(self._next, alpha, solid, state)
@@ -91,6 +108,23 @@ class Explorer:
         while len(self._jobs) > KEEP + 4:
             self._jobs.popitem(last=False)
         return job
+
+    def _ask(self, request: tuple[Any, ...], say: Any) -> Any:
+        """Send the engine a request; its progress lines go to ``say``; its answer is returned, its failure raised."""
+        self._conn.send(request)
+        while True:
+            try:
+                kind, value = self._conn.recv()
+            except (EOFError, OSError):
+                code = self._proc.exitcode if self._proc is not None else None
+                raise InputError(f"the meshing process stopped (exit {code}; out of memory?); start printprep view "
+                                 "again, with --max-points or --voxel for a large cloud") from None
+            if kind == "say":
+                say(value)
+            elif kind == "failed":
+                raise InputError(value)
+            else:
+                return value
 
     def _work(self) -> None:
         while True:
@@ -102,26 +136,17 @@ class Explorer:
                 job = self._queue.pop(0)
                 job.state, job.started = "running", time.perf_counter()
             try:
-                if self.analysis is None and self.mesh_view is None:
-                    self._prepare()
+                if self.info is None:
+                    self._prepared(self._ask(("prepare",), self._say))
                 if self.kind == "mesh":
                     job.state = "superseded"
                     continue
-                self._mesh(job)
+                self._meshed(job, self._ask(("mesh", job.alpha, job.solid), self._progress(job)))
                 job.state = "done"
             except PrintprepError as exc:
                 job.state, job.message = "failed", str(exc)
-                if self.analysis is None:
+                if self.info is None:
                     self.error = str(exc)
-            except MemoryError:
-                job.state, job.message = "failed", "out of memory; start printprep view with --max-points or --voxel"
-            except Exception as exc:  # noqa: BLE001 - the page gets one line; the terminal the detail
-                import traceback
-
-                traceback.print_exc()
-                job.state, job.message = "failed", f"internal error ({type(exc).__name__}); see the terminal"
-                if self.analysis is None and self.mesh_view is None:
-                    self.error = job.message
             finally:
                 job.seconds = time.perf_counter() - job.started
                 self._drop_old()
@@ -132,48 +157,37 @@ class Explorer:
             for j in done[:-KEEP]:
                 j.part, j.payload = None, b""
 
-    # ---------------------------------------------------------------- the input
-    def _prepare(self) -> None:
-        from printprep.io import read_input
-        from printprep.mca import analyse, prepare_points
-
-        mesh, cloud, _ = read_input(self.source)
-        if mesh is not None:
-            self.kind = "mesh"
-            self.stage = "checking the mesh"
-            part = Mesh(mesh.vertices * self.factor, mesh.faces, mesh.name)
-            self.centre = centre_of(part.vertices)
-            job = Job(0, "", False, "done", figures=self._figures(part, None), part=part)
-            job.payload = mesh_payload(part, centre=self.centre)
-            self.mesh_view = job
-            self.stage = "ready"
-            return
-        assert cloud is not None
-        points, _ = prepare_points(cloud.points, max_points=self.max_points, voxel=self.voxel)
-        self.points = points
-        self.centre = centre_of(points * self.factor)
-        self.analysis = analyse(points, progress=self._say, carving=True, alpha="auto")
-        self.marks = self._marks()
-        self.stage = "ready"
-
     def _say(self, message: str) -> None:
         self.stage = message
 
-    def _marks(self) -> dict[str, Any]:
-        from printprep.mca.alpha import resolve_alpha
+    def _progress(self, job: Job) -> Any:
+        def say(message: str) -> None:
+            job.message = message
 
-        an = self.analysis
-        spec = an.spec
-        ascending = spec.radii[::-1]  # the slider's steps: SLIDER_STEPS quantiles of the radii, each step passes as many simplices
-        steps = ascending[np.round(np.linspace(0, len(ascending) - 1, SLIDER_STEPS + 1)).astype(int)]
-        marks: dict[str, Any] = {"min": repr(float(spec.min)), "max": repr(float(spec.max)), "rules": {}, "rungs": [],
-                                 "steps": [float(x) for x in steps]}
-        for rule in RULES[1:]:
-            try:
-                marks["rules"][rule] = float(resolve_alpha(rule, an.tri, an.dual, spec, an.spacing)[0])
-            except PrintprepError:
-                continue
-        return marks
+        return say
+
+    def _prepared(self, info: dict[str, Any]) -> None:
+        self.kind = info["kind"]
+        if self.kind == "mesh":
+            part = info["part"]
+            self.centre = centre_of(part.vertices)
+            job = Job(0, "", False, "done", figures=info["figures"], part=part)
+            job.payload = mesh_payload(part, centre=self.centre)
+            self.mesh_view = job
+        else:
+            self.points = info["points"]
+            self.centre = centre_of(self.points * self.factor)
+            self.marks = info["marks"]
+        self.info = info
+        self.stage = "ready"
+
+    def _meshed(self, job: Job, done: dict[str, Any]) -> None:
+        job.figures, job.part = done["figures"], done["part"]
+        if done["rungs"] is not None:
+            self.marks["rules"]["auto"] = job.figures["alpha_value"]
+            self.marks["rungs"] = done["rungs"]
+        job.payload = mesh_payload(job.part, centre=self.centre)
+        job.message = ""
 
     # ---------------------------------------------------------------- meshing
     def request(self, alpha: str, solid: bool) -> Job:
@@ -193,49 +207,6 @@ class Explorer:
             self._lock.notify_all()
             return job
 
-    def _mesh(self, job: Job) -> None:
-        from printprep.mca import extract
-        from printprep.mca.alpha import parse_alpha
-
-        alpha = parse_alpha(job.alpha)
-        res = extract(self.analysis, alpha=alpha, solid=job.solid, progress=self._progress(job), name=self.source.stem)
-        part = Mesh(res.mesh.vertices * self.factor, res.mesh.faces, self.source.stem)
-        job.message = "checking the result"
-        job.figures = self._figures(part, res)
-        job.figures["alpha_value"] = float(res.alpha)
-        job.figures["rule"] = res.rule
-        if res.rule == "auto" and "ladder" in res.stats:
-            self.marks["rules"]["auto"] = float(res.alpha)
-            self.marks["rungs"] = [float(r["alpha"]) for r in res.stats["ladder"] if not r.get("sealing")]
-        job.part = part
-        job.payload = mesh_payload(part, centre=self.centre)
-        job.message = ""
-
-    def _progress(self, job: Job) -> Any:
-        def say(message: str) -> None:
-            job.message = message
-
-        return say
-
-    def _figures(self, part: Mesh, res: Any) -> dict[str, Any]:
-        from printprep.validate import cloud_verdict
-
-        val, one_view = cloud_verdict(part, res.stats if res is not None else {}, self.factor, base=False)
-        figures: dict[str, Any] = {
-            "faces": len(part.faces),
-            "shells": val.metrics["shells"],
-            "watertight": val.count("boundary_edges") == 0 and val.count("non_manifold_edges") == 0,
-            "printable": val.printable and (one_view is None or one_view.passed),
-            "failed": [c.name for c in val.failed] + ([one_view.name] if one_view is not None and not one_view.passed else []),
-            "volume_mm3": float(val.metrics["volume_mm3"]),
-            "size_mm": [float(x) for x in val.metrics["size_mm"]],
-        }
-        if res is not None and "fidelity" in res.stats:
-            fid = res.stats["fidelity"]
-            figures["fidelity"] = {"points": int(fid["points"]), "within": int(fid["points"] - fid["points_off"]),
-                                   "tolerance_mm": float(fid["tolerance"] * self.factor), "unscanned_share": float(fid["unscanned_share"])}
-        return figures
-
     # ---------------------------------------------------------------- what the page reads
     def job(self, job_id: int) -> Job:
         with self._lock:
@@ -249,13 +220,12 @@ class Explorer:
         with self._lock:
             latest = next((j for j in reversed(self._jobs.values()) if j.state in ("queued", "running", "prepare", "done")), None)
             busy = any(j.state in ("queued", "running", "prepare") for j in self._jobs.values())
-        an = self.analysis
+        info = self.info or {}
         return {
             "kind": self.kind, "source": self.source.name, "output": str(self.output), "units": self.units,
-            "stage": self.stage if self.analysis is None and self.mesh_view is None else ("working" if busy else "ready"),
-            "error": self.error, "ready": an is not None or self.mesh_view is not None, "busy": busy,
-            "points": 0 if an is None else len(an.points), "planar": bool(an.planar) if an is not None else False,
-            "spectrum": None if an is None else {"min": float(an.spec.min), "median": float(an.spec.median), "max": float(an.spec.max)},
+            "stage": self.stage if self.info is None else ("working" if busy else "ready"),
+            "error": self.error, "ready": self.info is not None, "busy": busy,
+            "points": info.get("n_points", 0), "planar": info.get("planar", False), "spectrum": info.get("spectrum"),
             "marks": self.marks, "latest": None if latest is None else latest.to_dict(),
             "mesh": None if self.mesh_view is None else self.mesh_view.to_dict(),
         }
@@ -307,3 +277,111 @@ class Explorer:
             raise InputError(f"{self.source.name} was scanned from one side: printprep mesh writes nothing for it without --base")
         write_mesh(job.part, target)  # the format from the extension, as printprep mesh takes it
         return {"wrote": str(target), "command": self.command(job, target), "faces": len(job.part.faces)}
+
+
+# ---------------------------------------------------------------- the engine (in the child process)
+
+
+def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxel: float | None) -> None:
+    """The child's loop: ("prepare",) then ("mesh", alpha, solid) requests, each answered by ("say", text)
+    lines and one ("done", value) or ("failed", one line)."""
+    import signal
+
+    from printprep.backend import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's; it stops this process
+    die_with_parent()
+    analysis: Any = None
+
+    def say(text: str) -> None:
+        conn.send(("say", text))
+
+    while True:
+        try:
+            request = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            if request[0] == "prepare":
+                analysis, info = _prepare(source, factor, max_points, voxel, say)
+                conn.send(("done", info))
+            else:
+                conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say)))
+        except PrintprepError as exc:
+            conn.send(("failed", str(exc)))
+        except MemoryError:
+            conn.send(("failed", "out of memory; start printprep view with --max-points or --voxel"))
+        except Exception as exc:  # noqa: BLE001 - the page gets one line; the terminal the detail
+            import traceback
+
+            traceback.print_exc()
+            conn.send(("failed", f"internal error ({type(exc).__name__}); see the terminal"))
+
+
+def _prepare(source: Path, factor: float, max_points: int | None, voxel: float | None, say: Any) -> tuple[Any, dict[str, Any]]:
+    from printprep.io import read_input
+    from printprep.mca import analyse, prepare_points
+
+    say("reading the input")
+    mesh, cloud, _ = read_input(source)
+    if mesh is not None:
+        say("checking the mesh")
+        part = Mesh(mesh.vertices * factor, mesh.faces, mesh.name)
+        return None, {"kind": "mesh", "part": part, "figures": _figures(part, None, factor)}
+    assert cloud is not None
+    points, _ = prepare_points(cloud.points, max_points=max_points, voxel=voxel)
+    an = analyse(points, progress=say, carving=True, alpha="auto")
+    spec = an.spec
+    return an, {"kind": "cloud", "points": an.points, "n_points": len(an.points), "planar": bool(an.planar), "marks": _marks(an),
+                "spectrum": {"min": spec.min, "median": spec.median, "max": spec.max}}
+
+
+def _marks(an: Any) -> dict[str, Any]:
+    from printprep.mca.alpha import resolve_alpha
+
+    spec = an.spec
+    ascending = spec.radii[::-1]  # the slider's steps: SLIDER_STEPS quantiles of the radii, each step passes as many simplices
+    steps = ascending[np.round(np.linspace(0, len(ascending) - 1, SLIDER_STEPS + 1)).astype(int)]
+    marks: dict[str, Any] = {"min": repr(float(spec.min)), "max": repr(float(spec.max)), "rules": {}, "rungs": [],
+                             "steps": [float(x) for x in steps]}
+    for rule in RULES[1:]:
+        try:
+            marks["rules"][rule] = float(resolve_alpha(rule, an.tri, an.dual, spec, an.spacing)[0])
+        except PrintprepError:
+            continue
+    return marks
+
+
+def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, say: Any) -> dict[str, Any]:
+    from printprep.mca import extract
+    from printprep.mca.alpha import parse_alpha
+
+    res = extract(an, alpha=parse_alpha(alpha_text), solid=solid, progress=say, name=source.stem)
+    part = Mesh(res.mesh.vertices * factor, res.mesh.faces, source.stem)
+    say("checking the result")
+    figures = _figures(part, res, factor)
+    figures["alpha_value"], figures["rule"] = float(res.alpha), res.rule
+    rungs = None
+    if res.rule == "auto" and "ladder" in res.stats:
+        rungs = [float(r["alpha"]) for r in res.stats["ladder"] if not r.get("sealing")]
+    return {"figures": figures, "part": part, "rungs": rungs}
+
+
+def _figures(part: Mesh, res: Any, factor: float) -> dict[str, Any]:
+    from printprep.validate import cloud_verdict
+
+    val, one_view = cloud_verdict(part, res.stats if res is not None else {}, factor, base=False)
+    figures: dict[str, Any] = {
+        "faces": len(part.faces),
+        "shells": val.metrics["shells"],
+        "watertight": val.count("boundary_edges") == 0 and val.count("non_manifold_edges") == 0,
+        "printable": val.printable and (one_view is None or one_view.passed),
+        "failed": [c.name for c in val.failed] + ([one_view.name] if one_view is not None and not one_view.passed else []),
+        "volume_mm3": float(val.metrics["volume_mm3"]),
+        "size_mm": [float(x) for x in val.metrics["size_mm"]],
+    }
+    if res is not None and "fidelity" in res.stats:
+        fid = res.stats["fidelity"]
+        figures["fidelity"] = {"points": int(fid["points"]), "within": int(fid["points"] - fid["points_off"]),
+                               "tolerance_mm": float(fid["tolerance"] * factor), "unscanned_share": float(fid["unscanned_share"])}
+    return figures

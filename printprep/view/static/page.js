@@ -150,6 +150,7 @@
       } catch (e) { $('wrote').textContent = e.message; page.errors.push(e.message); }
     });
     wanted = state.latest ? state.latest.id : null;
+    page.wantedJob = wanted;
     drawMarks();
     if (wanted !== null) {
       $('alpha').value = state.latest.alpha;
