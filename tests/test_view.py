@@ -164,6 +164,76 @@ def test_no_traceback_reaches_the_page(served, monkeypatch) -> None:
     assert status == 500 and b"Traceback" not in body and b"secret" not in body and json.loads(body)["error"]
 
 
+def test_a_mesh_is_shown_as_it_is(tmp_path: Path) -> None:
+    from conftest import MESHES
+
+    source = tmp_path / "block.stl"
+    shutil.copy(MESHES / "admesh_block_fill-holes-bad.stl", source)
+    explorer = Explorer(source, tmp_path / "out.stl")
+    server = make_server(explorer)
+    explorer.start()
+    threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True).start()
+    port = server.server_address[1]
+    try:
+        for _ in range(600):
+            state = json.loads(_call(port, "GET", "/api/state")[1])
+            if state["ready"]:
+                break
+            time.sleep(0.1)
+        assert state["kind"] == "mesh" and state["mesh"]["state"] == "done"
+        figures = state["mesh"]["figures"]
+        assert figures["watertight"] is False and "boundary_edges" in figures["failed"]  # its holes, as validate says
+        status, payload = _call(port, "GET", "/api/job/0/mesh")
+        assert status == 200 and payload[:4] == b"PPM1"
+        status, body = _call(port, "POST", "/api/export", {"job": 0})
+        assert status == 400 and "nothing to write" in json.loads(body)["error"]
+        assert _call(port, "GET", "/api/points")[0] == 404
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["block.stl"]
+    finally:
+        server.shutdown()
+        server.server_close()
+        explorer.close()
+
+
+def test_the_command_serves_until_ctrl_c_and_stops_cleanly(tmp_path: Path) -> None:
+    import re
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "printprep", "view", str(EXAMPLE), "-o", str(tmp_path / "k.stl")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        port = int(re.search(r"http://127\.0\.0\.1:(\d+)/", line).group(1))
+        status, page = _call(port, "GET", "/")
+        assert status == 200 and b"viewer.min.js" in page
+        job = _first_job(port)
+        assert job["state"] == "done"
+        engine = [p for p in _children(proc.pid)]
+        assert engine, "the engine process runs beside the server"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and "stopped" in err and "Traceback" not in err
+    time.sleep(0.5)
+    assert not [p for p in engine if Path(f"/proc/{p}").exists() and "zombie" not in Path(f"/proc/{p}/status").read_text().lower()]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written without Write
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            text = status.read_text()
+        except OSError:
+            continue
+        if f"\nPPid:\t{pid}\n" in text:
+            found.append(int(status.parent.name))
+    return found
+
+
 def test_view_refuses_bad_options_in_one_line(runner, tmp_path: Path) -> None:
     res = invoke(runner, "view", tmp_path / "missing.xyz")
     assert res.exit_code == 4 and "no such file" in res.output

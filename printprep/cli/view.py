@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 from typing import Annotated
 
@@ -51,6 +52,10 @@ def view(
         import webbrowser
 
         webbrowser.open(address)
+    # Ctrl-C (or SIGTERM) is how a server stops: here it ends the loop in Python, the requests in flight finish
+    # (a Write is atomic either way), the engine is stopped, and the exit is 0
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         server.serve_forever(poll_interval=0.2)
     except KeyboardInterrupt:

@@ -37,8 +37,7 @@ JOB = re.compile(r"^/api/job/(\d{1,9})(/mesh)?$")
 
 
 class _Handler(BaseHTTPRequestHandler):
-    server: _Server
-    protocol_version = "HTTP/1.1"
+    server: _Server  # HTTP/1.0: a connection per request, so that stopping waits for no idle browser connection
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the standard library's name
         if self.server.verbose:
@@ -154,7 +153,8 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 class _Server(ThreadingHTTPServer):
-    daemon_threads = True
+    daemon_threads = False  # server_close() waits for the requests in flight (a Write finishes, atomically)
+    block_on_close = True
     explorer: Explorer
     hosts: set[str]
     origins: set[str]
