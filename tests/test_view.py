@@ -284,22 +284,24 @@ def browser():
 
 
 def _drawn_pixels(driver, element) -> int:
-    """Pixels of the canvas that are not its background (from the canvas itself, not a screenshot)."""
-    import base64
+    """Pixels of a screenshot of the canvas that are not its background colour (its corner's)."""
     import io
 
     import matplotlib.pyplot as plt
 
-    url = driver.execute_script("return arguments[0].toDataURL('image/png')", element)
-    img = plt.imread(io.BytesIO(base64.b64decode(url.split(",", 1)[1])))[..., :3]
+    img = plt.imread(io.BytesIO(element.screenshot_as_png))[..., :3]
     background = img[0, 0]
     return int((np.abs(img - background).sum(axis=2) > 0.05).sum())
 
 
-def _wait(driver, script: str, timeout: float = 120) -> object:
+def spectrum_top(port: int) -> float:
+    return json.loads(_call(port, "GET", "/api/state")[1])["spectrum"]["max"]
+
+
+def _wait(driver, script: str, *args: object, timeout: float = 120) -> object:
     end = time.time() + timeout
     while time.time() < end:
-        value = driver.execute_script(script)
+        value = driver.execute_script(script, *args)
         if value:
             return value
         time.sleep(0.2)
@@ -327,6 +329,20 @@ def test_the_page_draws_remeshes_and_writes_what_the_command_line_writes(served,
     cli_file, cli_out = _cli_mesh(runner, command, tmp)
     assert faces == _faces_line(cli_out)
     assert _drawn_pixels(browser, canvas) != before  # the new mesh is drawn
+    # the slider itself, moved with the keyboard to the spectrum's top: the page meshes what it then shows
+    from selenium.webdriver.common.keys import Keys
+
+    browser.find_element("id", "slider").send_keys(Keys.END)
+    top = _wait(browser, "var p = window.printprepPage, a = document.getElementById('alpha').value; "
+                         "return p.wantedJob !== null && p.shownJob === p.wantedJob && "
+                         "document.getElementById('f-alpha').textContent.startsWith(a) && a !== arguments[0] ? a : ''", alpha)
+    moved = browser.find_element("id", "command").text
+    assert f"--alpha {top}" in moved and float(top) == pytest.approx(spectrum_top(port), rel=1e-5)
+    _, top_out = _cli_mesh(runner, moved, tmp)
+    assert int(browser.find_element("id", "f-faces").text.replace(",", "")) == _faces_line(top_out)
+    browser.find_element("css selector", f"#marks button[data-alpha='{alpha}']").click()  # back to the rung, for the export
+    _wait(browser, "var p = window.printprepPage; return p.shownJob === p.wantedJob && "
+                   f"document.getElementById('f-alpha').textContent.startsWith('{alpha}')")
     name = browser.find_element("id", "name")
     name.clear()
     name.send_keys("from-page.stl")

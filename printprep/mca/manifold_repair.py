@@ -40,6 +40,7 @@ class VertexStar:
         # a vertex-by-simplex CSR matrix: scipy's counting sort, 4x faster than argsort here
         table = coo_matrix((np.ones(len(flat), np.int8), (flat, owner)), shape=(len(tri.coords), tri.n_simplices)).tocsr()
         self.order, self.ptr = table.indices.astype(np.int64), table.indptr.astype(np.int64)
+        self.n_simplices = tri.n_simplices
         self._hull: np.ndarray | None = None
 
     def _around(self, vertices: np.ndarray) -> np.ndarray:
@@ -51,7 +52,14 @@ class VertexStar:
         return self.order[idx]
 
     def tets(self, vertices: np.ndarray) -> np.ndarray:
-        return np.unique(self._around(vertices))
+        """The simplices round ``vertices``, sorted, each once. Many of them: marked in a mask (one pass; numpy's
+        hashing unique took 25 ms a call on a leaking carve of a 50k-point torus, 20 of make_manifold's 27 s)."""
+        around = self._around(vertices)
+        if len(around) * 16 < self.n_simplices:
+            return np.unique(around)
+        mask = np.zeros(self.n_simplices, bool)
+        mask[around] = True
+        return np.flatnonzero(mask)
 
     def count(self, vertices: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(len(vertices),) how many simplices round each vertex ``mask`` holds."""

@@ -170,8 +170,9 @@ def build_report(result: JobResult, *, pictures: bool = True,
     pngs: dict[str, bytes] = {}
     viewer = None
     if pictures:
-        pngs = _pictures(result, small, over, thick, dev)
-        viewer = _viewer(result, small, over, thick)
+        faces = _face_values(mesh, small, over, thick)  # the overhang and the walls face by face, for both
+        pngs = _pictures(result, small, faces, dev)
+        viewer = _viewer(result, small, faces)
     report["timings_s"]["report"] = time.perf_counter() - t0
     report["pictures"] = sorted(pngs)
     report["viewer"] = None if viewer is None else {"faces": viewer["faces"], "layers": sorted(viewer["layers"])}
@@ -234,13 +235,13 @@ def _face_values(mesh: Mesh, pic: Mesh, over: dict[str, Any], thick: dict[str, A
     return over_faces, walls
 
 
-def _viewer(result: JobResult, pic: Mesh, over: dict[str, Any], thick: dict[str, Any] | None) -> dict[str, Any]:
+def _viewer(result: JobResult, pic: Mesh, faces: tuple[np.ndarray, np.ndarray | None]) -> dict[str, Any]:
     """The 3D view's data: the analysis copy with its face layers, as base64, and its caption."""
     from printprep.printer import THICKNESS_FACES
     from printprep.view.embed import face_layers, viewer_payload
 
     prof, mesh = result.job.profile, result.mesh
-    over_faces, walls = _face_values(mesh, pic, over, thick)
+    over_faces, walls = faces
     layers = face_layers(over_faces, walls, prof.min_wall_mm)
     caption = (f"The part, {len(pic.faces):,} faces" + ("." if len(pic.faces) == len(mesh.faces) else
                f" (its {len(mesh.faces):,} faces decimated to at most {THICKNESS_FACES:,} for the view and the wall measure)."))
@@ -250,11 +251,11 @@ def _viewer(result: JobResult, pic: Mesh, over: dict[str, Any], thick: dict[str,
     return {"payload": viewer_payload(pic, layers), "caption": caption, "layers": labels, "faces": len(pic.faces)}
 
 
-def _pictures(result: JobResult, pic: Any, over: dict[str, Any], thick: dict[str, Any] | None, dev: dict[str, Any] | None) -> dict[str, bytes]:
+def _pictures(result: JobResult, pic: Any, faces: tuple[np.ndarray, np.ndarray | None], dev: dict[str, Any] | None) -> dict[str, bytes]:
     prof, mesh = result.job.profile, result.mesh
     centroids = pic.vertices[pic.faces].mean(axis=1)
     out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
-    over_faces, walls = _face_values(mesh, pic, over, thick)
+    over_faces, walls = faces
     out["overhang"] = render_views(pic, profile=prof, face_values=over_faces, cmap="coolwarm", vmin=0, vmax=1,
                                    label=f"needs support (> {prof.overhang_angle_deg:g} deg)", title="overhangs (red)")
     if walls is not None:

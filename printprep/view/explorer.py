@@ -45,7 +45,7 @@ class Job:
 
     def to_dict(self) -> dict[str, Any]:
         return {"id": self.id, "alpha": self.alpha, "solid": self.solid, "state": self.state, "message": self.message,
-                "seconds": round(self.seconds, 3), "figures": self.figures}
+                "seconds": round(self.seconds, 3), "figures": self.figures, "drawable": bool(self.payload)}
 
 
 class Explorer:
@@ -109,8 +109,9 @@ class Explorer:
             self._jobs.popitem(last=False)
         return job
 
-    def _ask(self, request: tuple[Any, ...], say: Any) -> Any:
-        """Send the engine a request; its progress lines go to ``say``; its answer is returned, its failure raised."""
+    def _ask(self, request: tuple[Any, ...], say: Any, show: Any = None) -> Any:
+        """Send the engine a request; its progress lines go to ``say``, the mesh it made (before its checks) to
+        ``show``; its answer is returned, its failure raised."""
         self._conn.send(request)
         while True:
             try:
@@ -121,6 +122,9 @@ class Explorer:
                                  "again, with --max-points or --voxel for a large cloud") from None
             if kind == "say":
                 say(value)
+            elif kind == "part":
+                if show is not None:
+                    show(value)
             elif kind == "failed":
                 raise InputError(value)
             else:
@@ -141,7 +145,7 @@ class Explorer:
                 if self.kind == "mesh":
                     job.state = "superseded"
                     continue
-                self._meshed(job, self._ask(("mesh", job.alpha, job.solid), self._progress(job)))
+                self._meshed(job, self._ask(("mesh", job.alpha, job.solid), self._progress(job), self._drawable(job)))
                 job.state = "done"
             except PrintprepError as exc:
                 job.state, job.message = "failed", str(exc)
@@ -166,6 +170,13 @@ class Explorer:
 
         return say
 
+    def _drawable(self, job: Job) -> Any:
+        def show(part: Mesh) -> None:  # the page may draw it while it is checked
+            job.part = part
+            job.payload = mesh_payload(part, centre=self.centre)
+
+        return show
+
     def _prepared(self, info: dict[str, Any]) -> None:
         self.kind = info["kind"]
         if self.kind == "mesh":
@@ -182,11 +193,10 @@ class Explorer:
         self.stage = "ready"
 
     def _meshed(self, job: Job, done: dict[str, Any]) -> None:
-        job.figures, job.part = done["figures"], done["part"]
         if done["rungs"] is not None:
-            self.marks["rules"]["auto"] = job.figures["alpha_value"]
+            self.marks["rules"]["auto"] = done["figures"]["alpha_value"]
             self.marks["rungs"] = done["rungs"]
-        job.payload = mesh_payload(job.part, centre=self.centre)
+        job.figures = done["figures"]
         job.message = ""
 
     # ---------------------------------------------------------------- meshing
@@ -296,6 +306,9 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
     def say(text: str) -> None:
         conn.send(("say", text))
 
+    def show(part: Mesh) -> None:
+        conn.send(("part", part))
+
     while True:
         try:
             request = conn.recv()
@@ -306,7 +319,7 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
                 analysis, info = _prepare(source, factor, max_points, voxel, say)
                 conn.send(("done", info))
             else:
-                conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say)))
+                conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say, show)))
         except PrintprepError as exc:
             conn.send(("failed", str(exc)))
         except MemoryError:
@@ -352,19 +365,20 @@ def _marks(an: Any) -> dict[str, Any]:
     return marks
 
 
-def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, say: Any) -> dict[str, Any]:
+def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, say: Any, show: Any) -> dict[str, Any]:
     from printprep.mca import extract
     from printprep.mca.alpha import parse_alpha
 
     res = extract(an, alpha=parse_alpha(alpha_text), solid=solid, progress=say, name=source.stem)
     part = Mesh(res.mesh.vertices * factor, res.mesh.faces, source.stem)
+    show(part)
     say("checking the result")
     figures = _figures(part, res, factor)
     figures["alpha_value"], figures["rule"] = float(res.alpha), res.rule
     rungs = None
     if res.rule == "auto" and "ladder" in res.stats:
         rungs = [float(r["alpha"]) for r in res.stats["ladder"] if not r.get("sealing")]
-    return {"figures": figures, "part": part, "rungs": rungs}
+    return {"figures": figures, "rungs": rungs}  # the part went before, by ``show``
 
 
 def _figures(part: Mesh, res: Any, factor: float) -> dict[str, Any]:

@@ -3,7 +3,7 @@
 (() => {
   const $ = (id) => document.getElementById(id);
   const viewer = printprepViewer.create($('view'));
-  let state = null, wanted = null, shown = null, solid = true, timer = null;
+  let state = null, wanted = null, shown = null, drawn = null, solid = true, timer = null;
   const page = { shownJob: null, wantedJob: null, errors: [] };
   window.printprepPage = page;
 
@@ -58,10 +58,14 @@
       if (id !== wanted) return;
       let job;
       try { job = await api(`/api/job/${id}`); } catch (e) { status(e.message, 'error'); return; }
-      if (job.state === 'done') {
+      if (job.drawable && drawn !== id) {
+        // the mesh is there before its checks: draw it now, the figures follow
         const bytes = await api(`/api/job/${id}/mesh`);
         if (id !== wanted) return;
         viewer.setMesh(bytes);
+        drawn = id;
+      }
+      if (job.state === 'done') {
         shown = id; page.shownJob = id;
         figures(job);
         if (job.figures.alpha_value !== undefined) $('slider').value = toPos(job.figures.alpha_value);
