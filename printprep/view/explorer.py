@@ -1,5 +1,5 @@
 """What ``printprep view`` serves: a cloud triangulated once, meshed at whatever alpha the page asks for
-(one at a time, on a worker thread, so the server always answers), and the chosen mesh written as
+(one at a time, in a child process, so the server always answers), and the chosen mesh written as
 ``printprep mesh`` writes it.
 
 The page asks for an alpha as text, a rule (auto, median, all-points, one-region) or a radius, with the
