@@ -24,7 +24,7 @@ from printprep.io.atomic import atomic_output, check_readable
 from printprep.io.claims import check_claims
 from printprep.mesh import Mesh, face_normals
 
-__all__ = ["read_mesh", "write_mesh", "MESH_EXTENSIONS", "WRITE_FORMATS", "detect_stl", "parse_off"]
+__all__ = ["read_mesh", "write_mesh", "MESH_EXTENSIONS", "WRITE_FORMATS", "WRITE_EXTENSIONS", "detect_stl", "parse_off"]
 
 
 @dataclass(frozen=True)
@@ -375,3 +375,4 @@ _FORMATS: dict[str, _Format] = {
 }
 MESH_EXTENSIONS = tuple(sorted({f.extension for f in _FORMATS.values() if f.reader}))
 WRITE_FORMATS = tuple(k for k, f in _FORMATS.items() if f.writer)
+WRITE_EXTENSIONS = tuple(dict.fromkeys(f.extension for f in _FORMATS.values() if f.writer))

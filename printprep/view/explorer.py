@@ -269,9 +269,11 @@ class Explorer:
             return self.output
         if name != Path(name).name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name:
             raise InputError(f"{name!r}: give a file name inside {self.output.parent or '.'}, not a path")
+        from printprep.io import WRITE_EXTENSIONS
+
         target = self.output.parent / name
-        if target.suffix.lower() not in (".stl", ".3mf", ".ply", ".obj", ".off"):
-            raise InputError(f"{name!r}: the name must end in .stl, .3mf, .ply, .obj or .off")
+        if target.suffix.lower() not in WRITE_EXTENSIONS:
+            raise InputError(f"{name!r}: the name must end in {', '.join(WRITE_EXTENSIONS)}")
         return target
 
     def export(self, job_id: int, name: str | None = None) -> dict[str, Any]:
