@@ -19,6 +19,7 @@ from printprep.io import Cloud, check_complete, check_output_path, file_sha256, 
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mca.cleaning import clean_points
+from printprep.mca.one_view import check_shell, make_shell
 from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
 from printprep.printer import measure_walls, printer_checks
@@ -46,10 +47,12 @@ def load_part(
     accept_truncated: bool = False,
     cleaning: dict[str, Any] | None = None,
     smooth: bool | None = False,
+    shell: float | None = None,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
     ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud. ``smooth``: smooth a
-    cloud's points first (None: if it reads as noisy, ``mca.smoothing.wants_smoothing``)."""
+    cloud's points first (None: if it reads as noisy, ``mca.smoothing.wants_smoothing``). ``shell``: a cloud's
+    solid made a shell this thick (mm) behind its scanned surface (``mca.one_view.make_shell``)."""
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale {scale:g} must be a positive number")
     factor = to_mm_factor(units) * scale
@@ -76,9 +79,17 @@ def load_part(
                     organized=cloud.organized)
         mca = mesh_cloud(points, alpha=alpha, thickness=thickness / factor if thickness else None, progress=progress,
                          name=path.stem, meanwhile=meanwhile)
+        if shell is not None:
+            if progress:
+                progress(f"making a shell {shell:g} mm thick behind the scanned surface")
+            mca = make_shell(mca, points, shell / factor)
+            info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
+            info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
         timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
         mesh = mca.mesh
     assert mesh is not None
+    if cloud is None and shell is not None:
+        raise InputError(f"{path.name} is a mesh: --shell makes a shell from a scanned point cloud")
     if cloud is None:
         info.update(vertices=len(mesh.vertices), faces=len(mesh.faces), bounds=mesh.bounds.tolist(), reader_warnings=list(mesh.warnings))
     mesh = Mesh(mesh.vertices * factor, mesh.faces, mesh.name or path.stem, list(mesh.warnings))
@@ -88,6 +99,7 @@ def load_part(
 def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     """Run the whole job; raises only for bad input or a failed backend (verdicts are in the result)."""
     say = progress or (lambda _: None)
+    check_shell(job.shell, base=job.base, min_wall_mm=job.profile.min_wall_mm)
     output_folder(job.out_dir)
     check_output_path(job.out_dir / f"{job.input.stem}.json", inputs=[job.input])
     if job.report_path is not None:
@@ -96,7 +108,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     mesh, cloud, mca, info, timings = load_part(
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
-        accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth,
+        accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth, shell=job.shell,
     )
     info["sha256"] = job.input_sha256 or file_sha256(job.input)
     if job.shown_as:
@@ -228,6 +240,7 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "printer_checks": [c.to_dict() for c in result.printer],
         "smoothing": result.input_info.get("smoothing"),
         "simplification": result.input_info.get("simplification"),
+        "shell": result.input_info.get("shell"),
         "source": {"file": Path(result.input_info["file"]).name, "sha256": result.input_info.get("sha256")},
         "printprep": __version__,
     }

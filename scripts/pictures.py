@@ -6,6 +6,7 @@
 - kitten-report.png: the QA report's overhang and wall-thickness pictures of it on a Prusa MK4;
 - kitten-alphas.png: `printprep alphas --preview`, the candidates side by side;
 - partial-bunny.png: the Open3D bunny (tests/data), whose base was never scanned, carved and sealed;
+- shell-bunny.png: the same scan made a 2 mm shell (`--shell 2`), cut in half;
 - view-kitten.png: the page of `printprep view` on the kitten, the paper's median surface with its points, in
   Debian's headless Chromium (scripts/install-browser; skipped without it).
 """
@@ -99,6 +100,20 @@ def partial_bunny() -> None:
     _stack(panels, OUT / "partial-bunny.png")
 
 
+def shell_bunny() -> None:
+    """The same scan made a 2 mm shell (--shell 2), cut in half to show the wall."""
+    from printprep.mca.one_view import make_shell
+
+    pts = read_cloud(ROOT / "tests" / "data" / "clouds" / "open3d_bunnyData.pts").points * 1000.0
+    shell = make_shell(mesh_cloud(pts), pts, 2.0).mesh
+    solid, _ = shell.to_manifold()
+    centre = float(np.mean(shell.bounds[:, 0]))
+    half = Mesh.from_manifold(solid.trim_by_plane([-1.0, 0.0, 0.0], -centre), "half")
+    views = render_views(picture_mesh(half, 60000), views=("iso", "front", "side"), size_px=(1200, 340),
+                         title="--shell 2: the scanned surface kept, 2 mm thick behind it (cut in half)")
+    (OUT / "shell-bunny.png").write_bytes(views)
+
+
 def _until(driver: object, script: str, timeout: float = 120) -> None:
     import time
 
@@ -152,7 +167,7 @@ def view_kitten() -> None:
 def main() -> None:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     OUT.mkdir(parents=True, exist_ok=True)
-    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, view_kitten):
+    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, view_kitten):
         make()
         print(f"made {make.__name__}")
 

@@ -8,6 +8,7 @@ import manifold3d
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from printprep.analysis.deviation import point_mesh_distance
 from printprep.io import read_cloud, read_mesh
@@ -138,3 +139,65 @@ def test_a_one_view_scan_is_refused_without_base_and_closed_with_it(runner, tmp_
     val = validate(part)
     assert val.printable and val.metrics["shells"] == 1
     assert point_mesh_distance(part, pts).max() < 0.005 * tm.scale
+
+
+def _view_cloud(shape: str) -> tuple[trimesh.Trimesh, np.ndarray, np.ndarray]:
+    """(true mesh, the cloud a camera along the direction sees, the direction)."""
+    if shape.startswith("spot"):
+        tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
+        tm.apply_scale(100.0 / tm.extents.max())  # a 100 mm part, so that 2 mm is a shell
+        direction = np.array([1.0, 0.0, 0.0])
+    else:
+        tm = trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64)
+        direction = np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
+    return tm, _one_view(tm, 40_000, direction), direction
+
+
+@pytest.mark.parametrize("shape", ["spot from the side", "torus from 45 degrees"])
+def test_a_one_view_scan_becomes_a_shell_as_thick_as_asked(runner, tmp_path, shape: str) -> None:
+    """--shell 2: one watertight printable shell whose outer surface holds every scanned point, 2 mm thick:
+    measured here apart from printprep's own figure, as the distance from the points on its inner surface to
+    the true surface the camera saw."""
+    tm, pts, direction = _view_cloud(shape)
+    cloud = tmp_path / "view.xyz"
+    np.savetxt(cloud, pts)
+    out = tmp_path / "shell.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out, "--shell", "2")
+    assert result.exit_code == 0, result.output
+    assert "printable yes" in result.output and "shell     2 mm" in result.output
+    part = read_mesh(out)[0]
+    val = validate(part)
+    assert val.printable and val.metrics["shells"] == 1
+    solid, status = part.to_manifold()
+    assert status == "NoError" and solid.volume() > 0
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    samples, _ = trimesh.sample.sample_surface(part.to_trimesh(), 40_000, seed=3)
+    depth, _ = cKDTree(pts).query(samples)
+    inner = samples[depth > 1.0]  # the outer surface is the scanned sheet (about a spacing from a point); the inner lies at 2 mm
+    assert len(inner) > 0.2 * len(samples)
+    seen = tm.submesh([np.flatnonzero(tm.face_normals @ direction > 0)], append=True)
+    inner = trimesh.proximity.closest_point(seen, inner)[1]
+    assert abs(np.median(inner) - 2.0) < 0.05 * 2.0
+    assert np.percentile(inner, 95) < 1.05 * 2.0
+    assert part.volume < 0.5 * tm.volume  # a shell, not the solid closed across the opening
+
+
+def test_a_shell_is_refused_where_it_cannot_be_made(runner, tmp_path) -> None:
+    """With --base, under the profile's minimum wall, or on a cloud scanned all round: one line, exit 4,
+    nothing written."""
+    _, pts, _ = _view_cloud("torus")
+    cloud = tmp_path / "view.xyz"
+    np.savetxt(cloud, pts[::4])
+    out = tmp_path / "shell.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out, "--shell", "2", "--base")
+    assert result.exit_code == 4 and "give one of them" in result.output and not out.exists()
+    folder = tmp_path / "out"
+    result = invoke(runner, "run", cloud, "-o", folder, "--profile", "prusa-mk4", "--shell", "0.3")
+    assert result.exit_code == 4 and "minimum wall" in result.output and not folder.exists()
+    result = invoke(runner, "export", MESHES / "c3d_spot.obj", "-o", folder, "--profile", "prusa-mk4", "--shell", "2")
+    assert result.exit_code == 4 and "is a mesh" in result.output and not list(folder.glob("*"))
+    np.savetxt(cloud, trimesh.sample.sample_surface(trimesh.creation.icosphere(4, 30.0), 4000, seed=1)[0])
+    result = invoke(runner, "mesh", cloud, "-o", out, "--shell", "2")
+    assert result.exit_code == 4 and "scanned all round" in result.output and not out.exists()
+    assert len(result.output.strip().splitlines()) == 1

@@ -100,11 +100,14 @@ def cleaning_options(clean: bool, remove_outliers: bool, remove_plane: bool, lar
 
 
 BASE_HELP = "A cloud scanned from one side: close it with a back across the opening (a relief, a bust) instead of exit 3."
+SHELL_HELP = ("A cloud scanned from one side (or with unscanned openings): keep only a shell this thick (mm) behind the "
+              "scanned surface, instead of a solid closed across the opening. run/export: at least the profile's minimum wall.")
 
 # Options several commands share, declared once
 AcceptTruncated = Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)]
 AcceptSmall = Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)]
 Base = Annotated[bool, typer.Option("--base", help=BASE_HELP)]
+Shell = Annotated[float | None, typer.Option("--shell", metavar="MM", help=SHELL_HELP)]
 Clean = Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)]
 RemoveOutliers = Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")]
 RemovePlane = Annotated[bool, typer.Option("--remove-plane", help="Before meshing: remove the dominant plane (a table, a floor).")]

@@ -18,6 +18,7 @@ from printprep.cli._common import (
     MaxFaces,
     RemoveOutliers,
     RemovePlane,
+    Shell,
     Status,
     Tolerance,
     Units,
@@ -31,6 +32,7 @@ from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mes
 from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.cleaning import clean_points
 from printprep.mca.delaunay import ENGINE_NAMES
+from printprep.mca.one_view import check_shell, make_shell
 from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
 from printprep.simplify import simplify
@@ -73,6 +75,7 @@ def mesh(
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
     base: Base = False,
+    shell: Shell = None,
     clean: Clean = False,
     remove_outliers: RemoveOutliers = False,
     remove_plane: RemovePlane = False,
@@ -85,6 +88,7 @@ def mesh(
     """Mesh a point cloud with the MCA into a surface (default: a watertight solid)."""
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
     check_output_path(output, inputs=[cloud])
+    check_shell(shell, base=base)
     c = read_cloud(cloud)
     options = cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop)
     raw, cleaned = clean_points(c.points, **options) if options else (c.points, None)
@@ -95,6 +99,9 @@ def mesh(
         an = analyse(points, progress=status, carving=uses_solid(alpha, solid), alpha=alpha)
         res = extract(an, alpha=alpha, solid=solid, hole_threshold=hole_threshold, region_threshold=region_threshold,
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
+        if shell is not None:
+            status(f"making a shell {shell:g} mm thick behind the scanned surface")
+            res = make_shell(res, points, shell / factor)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
         simplified: dict = {}
         if tolerance is not None or max_faces is not None:
@@ -104,7 +111,9 @@ def mesh(
         val, one_view = cloud_verdict(part, res.stats, factor, base=base)
         if one_view is not None and not one_view.passed:  # no lump is written for a one-sided scan
             warn(res.warnings)
-            raise NotPrintable(f"{cloud}: {one_view.detail}; nothing was written ({one_view.advice})")
+            raise NotPrintable(f"{cloud}: {one_view.detail}; nothing was written. Try: printprep mesh {cloud} -o {output} --base "
+                               f"(closed across the opening: a relief, a bust), or printprep mesh {cloud} -o {output} --shell 2 "
+                               "(a shell 2 mm thick behind the scanned surface)")
         write_mesh(part, output, kind)
     spec = res.spectrum
     if cleaned is not None:
@@ -127,6 +136,11 @@ def mesh(
             out.print(f"scan      {fid['points'] - fid['points_off']} of {fid['points']} points within {fid['tolerance'] * factor:.3g} mm "
                       f"of the surface; {fid['unscanned_share']:.1%} of the surface ({fid['unscanned_area'] * factor**2:.4g} mm^2) "
                       "spans what was not scanned")
+    if "shell" in res.stats:
+        sh = res.stats["shell"]
+        th = {k: v * factor for k, v in sh["measured"].items() if k != "samples"}
+        out.print(f"shell     {shell:g} mm behind the scanned surface: measured {th['median']:.3g} mm (5-95%: {th['p5']:.3g}-{th['p95']:.3g} mm; "
+                  f"thinner where the solid itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped")
     if smoothing["done"]:
         out.print(f"smoothed  noise {smoothing['noise'] * factor:.3g} mm; points moved {smoothing['moved_mean'] * factor:.3g} mm on average, "
                   f"at most {smoothing['moved_max'] * factor:.3g} mm")

@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from printprep.mca.tuning import BRIDGING_MULTIPLE, FIDELITY_TOLERANCE, UNSCANNED_RADIUS
 from printprep.mesh import Mesh, face_areas
 
-__all__ = ["fidelity", "explain_open_scan"]
+__all__ = ["fidelity", "wide_faces", "explain_open_scan"]
 
 
 def fidelity(points: np.ndarray, spacing: float, mesh: Mesh, index: np.ndarray) -> dict[str, Any]:
@@ -37,12 +37,8 @@ def fidelity(points: np.ndarray, spacing: float, mesh: Mesh, index: np.ndarray) 
         far = dist > tolerance
         if far.any():
             dist[far] = point_mesh_distance(mesh, points[off[far]])  # (270k points: 0.93 -> 0.3 s)
-    tri = mesh.vertices[mesh.faces]
-    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
     area = face_areas(mesh.vertices, mesh.faces)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        radius = a * b * c / np.maximum(4.0 * area, 1e-300)
-    wide = radius > UNSCANNED_RADIUS * spacing
+    wide = wide_faces(mesh, spacing)
     total = float(area.sum())
     return {
         "tolerance": tolerance,
@@ -54,12 +50,24 @@ def fidelity(points: np.ndarray, spacing: float, mesh: Mesh, index: np.ndarray) 
     }
 
 
+def wide_faces(mesh: Mesh, spacing: float) -> np.ndarray:
+    """(m,) bool: the faces wider than the sampling (circumradius over UNSCANNED_RADIUS spacings), which span
+    what was not scanned."""
+    tri = mesh.vertices[mesh.faces]
+    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
+    area = face_areas(mesh.vertices, mesh.faces)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = a * b * c / np.maximum(4.0 * area, 1e-300)
+    return np.asarray(radius > UNSCANNED_RADIUS * spacing)
+
+
 def explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[str, Any], n: int) -> None:
     missed = stats["points_missed"]
     if stats.get("one_view"):
         warnings.append(
             f"the cloud looks like a scan from one side: {stats['fidelity']['unscanned_share']:.0%} of the closed surface spans "
-            "what was not scanned. Give --base to close it with a back across the opening (a relief, a bust)"
+            "what was not scanned. Give --base to close it with a back across the opening (a relief, a bust), or --shell T "
+            "for a shell T mm thick behind the scanned surface"
         )
     elif stats.get("sealed_by_cut"):
         fid = stats["fidelity"]

@@ -12,7 +12,7 @@ __all__ = [
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
-    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE",
+    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -73,6 +73,15 @@ FIDELITY_MAX_SHARE = 0.01  # more of the points off the surface than this: not t
 # unscanned, 4.6-16% (Spot, the 20 mm cube, the Open3D bunny); one view, 47-56% (Stanford range scans, b9)
 ONE_VIEW_SHARE = 0.35
 UNSCANNED_RADIUS = 5.0  # a face whose circumradius exceeds this (spacings) spans what was not scanned (closed Spot, cube, kitten 20k: 0.03-0.2% of the area; 3: 6-16%)
+
+# -- clouds with an opening made a shell (one_view.py) ---------------------------------------------------
+# a solid with less of its surface spanning what was not scanned has no opening to make a shell from: closed
+# clouds read 0.03-0.4% (Spot, the cube, the kitten, a ball of 4,000 random samples), base unscanned 4.6-16%
+OPENING_SHARE = 0.01
+# the offset band's grid cell, x the shell's thickness, and the most cells it may have (the cell grows past it).
+# Spot from the side, 100 mm, T = 2 mm: cell T/2: thickness p5-p95 1.96-2.06, 0.5 s; T/4: 1.99-2.02, 4.8 s
+SHELL_CELL = 1 / 3
+SHELL_MAX_CELLS = 3e6
 
 # -- the 2-manifold repair (manifold_repair.py) --------------------------------------------------------
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only (an end for fixes that undo each other)
