@@ -201,3 +201,25 @@ def test_a_shell_is_refused_where_it_cannot_be_made(runner, tmp_path) -> None:
     result = invoke(runner, "mesh", cloud, "-o", out, "--shell", "2")
     assert result.exit_code == 4 and "scanned all round" in result.output and not out.exists()
     assert len(result.output.strip().splitlines()) == 1
+
+
+def test_run_writes_the_shell_and_says_how_thick_it_is(runner, tmp_path) -> None:
+    """`run --shell 2`: the print files are the shell, and the sidecar (valid against its schema) and the
+    report give the thickness asked and measured."""
+    import json
+
+    import jsonschema
+
+    _, pts, _ = _view_cloud("torus")
+    cloud = tmp_path / "view.xyz"
+    np.savetxt(cloud, pts)
+    folder = tmp_path / "out"
+    result = invoke(runner, "run", cloud, "-o", folder, "--shell", "2", "--no-pictures")
+    assert result.exit_code == 0, result.output
+    sidecar = json.loads((folder / "view.json").read_text())
+    schema = json.loads((MESHES.parent.parent.parent / "docs" / "schemas" / "sidecar.schema.json").read_text())
+    jsonschema.validate(sidecar, schema)
+    assert sidecar["shell"]["thickness"] == 2.0 and abs(sidecar["shell"]["measured"]["median"] - 2.0) < 0.1
+    part = read_mesh(folder / "view.stl")[0]
+    assert abs(part.volume - sidecar["volume_mm3"]) < 1e-3 * sidecar["volume_mm3"]
+    assert "2 mm behind the scanned surface" in (folder / "view.report.html").read_text()
