@@ -286,7 +286,7 @@ class Explorer:
             raise InputError("that mesh is not ready (or no longer kept); wait for it, or move the slider again")
         target = check_output_path(self.export_target(name), inputs=[self.source])
         if "one_view" in job.figures.get("failed", []):
-            raise InputError(f"{self.source.name} was scanned from one side: printprep mesh writes nothing for it without --base")
+            raise InputError(f"{self.source.name} was scanned from one side: printprep mesh writes nothing for it without --base or --shell T")
         write_mesh(job.part, target)  # the format from the extension, as printprep mesh takes it
         return {"wrote": str(target), "command": self.command(job, target), "faces": len(job.part.faces)}
 
