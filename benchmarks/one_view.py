@@ -67,8 +67,10 @@ def _synthetic(name: str) -> trimesh.Trimesh | None:
 
 
 VIEWS = {"spot-side": [1.0, 0, 0], "spot-above": [0.3, 1.0, 0.2], "torus-45": [0, 1.0, 1.0], "bunny-front": [0, 0, 1.0]}
-REAL = {"open3d-bunny": ("../../tests/data/clouds/open3d_bunnyData.pts", 1000.0), "bun000": ("clouds/stanford_bun000_rangescan.ply", 1000.0), "bun090": ("clouds/stanford_bun090_rangescan_crlf.ply", 1000.0),
-        "b9": ("clouds/cgal_b9_training.ply", 1.0), "milk": ("clouds/pcl_milk.pcd", 1000.0)}
+REAL = {"open3d-bunny": (ROOT / "tests" / "data" / "clouds" / "open3d_bunnyData.pts", 1000.0),
+        "bun000": (SHARED / "clouds" / "stanford_bun000_rangescan.ply", 1000.0),
+        "bun090": (SHARED / "clouds" / "stanford_bun090_rangescan_crlf.ply", 1000.0),
+        "b9": (SHARED / "clouds" / "cgal_b9_training.ply", 1.0), "milk": (SHARED / "clouds" / "pcl_milk.pcd", 1000.0)}
 
 
 def points_of(case: str, n: int) -> np.ndarray | None:
@@ -76,8 +78,7 @@ def points_of(case: str, n: int) -> np.ndarray | None:
     name = case.removesuffix("-noisy")
     if name in REAL:
         path, factor = REAL[name]
-        full = (SHARED / path).resolve()
-        return read_cloud(full).points * factor if full.exists() else None
+        return read_cloud(path).points * factor if path.exists() else None
     tm = _synthetic(name)
     if tm is None:
         return None

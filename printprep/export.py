@@ -9,11 +9,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.path import Path as PolyPath
-from scipy.spatial import ConvexHull, QhullError
 
 from printprep.errors import InputError
 from printprep.io.atomic import atomic_output, output_folder
@@ -21,6 +19,9 @@ from printprep.io.meshes import write_mesh
 from printprep.jsonio import dumps
 from printprep.mesh import Mesh
 from printprep.profiles import PrinterProfile
+
+if TYPE_CHECKING:
+    from matplotlib.path import Path as PolyPath
 
 __all__ = ["Placement", "orient", "prepare", "write_outputs", "ORIENTATIONS", "SIDECAR_SCHEMA", "FORMAT_EXTENSIONS"]
 
@@ -62,6 +63,8 @@ def _rotation_to(normal: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def _hull_facets(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals of the convex hull's flat facets (coplanar triangles merged) and their areas."""
+    from scipy.spatial import ConvexHull, QhullError  # imported here: every command's start-up paid for it
+
     pts = mesh.vertices[np.unique(mesh.faces)]
     try:
         hull = ConvexHull(pts)
@@ -123,6 +126,8 @@ def _rect_fits(lo: np.ndarray, hi: np.ndarray, area: PolyPath, exclusions: list[
 
 def _place_xy(size: np.ndarray, profile: PrinterProfile) -> np.ndarray | None:
     """Lower-left corner (bed coordinates) of the footprint plus clearance, nearest the bed centre, or None."""
+    from matplotlib.path import Path as PolyPath
+
     area = PolyPath(profile.area)
     exclusions = [np.asarray(e) for e in profile.excluded_areas_mm]
     c = profile.clearance_mm

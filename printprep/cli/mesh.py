@@ -140,7 +140,8 @@ def mesh(
         sh = res.stats["shell"]
         th = {k: v * factor for k, v in sh["measured"].items() if k != "samples"}
         out.print(f"shell     {shell:g} mm behind the scanned surface: measured {th['median']:.3g} mm (5-95%: {th['p5']:.3g}-{th['p95']:.3g} mm; "
-                  f"thinner where the solid itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped")
+                  f"thinner where the solid itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped"
+                  + (f"; crossing faces resolved by the repair ladder ({', '.join(sh['repaired'])})" if sh["repaired"] else ""))
     if smoothing["done"]:
         out.print(f"smoothed  noise {smoothing['noise'] * factor:.3g} mm; points moved {smoothing['moved_mean'] * factor:.3g} mm on average, "
                   f"at most {smoothing['moved_max'] * factor:.3g} mm")

@@ -8,8 +8,9 @@ T, from PyMeshLab's volumetric resampling of the sheet (the unsigned distance to
 marching cubes: ``backend.offset_band``), and manifold3d intersects the two, so the shell is a closed
 2-manifold by construction and as thick as asked wherever the sheet is; where the sheet ends, the solid's
 back closes it. Cavities (a depth jump that left more than twice the thickness between two parts of the
-sheet) are filled and crumbs under MIN_BODY of the part dropped, both counted; the thickness is measured
-on the result.
+sheet) are filled and crumbs under MIN_BODY of the part dropped, both counted. A few faces that cross
+where the boolean's result is rounded to floats are resolved by the repair ladder (``repair.repair``, its
+exact arrangement) when that makes the shell printable. The thickness is measured on the result.
 
 The sheet is the solid's surface less the largest patch of faces that span what was not scanned
 (``fidelity.wide_faces``): the closure across the opening. Narrower bridged gaps inside the sheet stay in
@@ -119,7 +120,22 @@ def thicken(solid: Mesh, sheet: Mesh, thickness: float) -> tuple[Mesh, dict[str,
     if inside is None or ring is None:
         raise BackendError(f"--shell: the solid or the offset band is not a closed 2-manifold ({status}; {status_band})")
     shell, counts = _bodies(inside ^ ring, solid.name)
-    return shell, {"thickness": thickness, "cell": cell, **counts, "measured": _thickness(shell, solid, sheet, thickness)}
+    shell, repaired = _mend(shell)
+    return shell, {"thickness": thickness, "cell": cell, **counts, "repaired": repaired,
+                   "measured": _thickness(shell, solid, sheet, thickness)}
+
+
+def _mend(shell: Mesh) -> tuple[Mesh, list[str]]:
+    """The shell with the few faces that cross, where the boolean's result was rounded to floats (2-8 on real
+    range scans, none on the synthetic ones), resolved by the repair ladder (its exact arrangement), when that
+    makes it printable; (shell, the ladder's steps, empty when nothing was needed or it did not help)."""
+    from printprep.repair import repair
+    from printprep.validate import validate
+
+    if validate(shell).printable:
+        return shell, []
+    mended, report = repair(shell)
+    return (mended, [step.name for step in report.steps]) if report.after.printable else (shell, [])
 
 
 def _collapse_tiny(mesh: Mesh) -> Mesh:
