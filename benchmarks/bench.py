@@ -85,9 +85,10 @@ def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
     result = run_job(job)
     wall = time.perf_counter() - s
     tm = result.timings
-    t = {"load": tm["load"]}
+    t = {"load": tm["load"], "smooth": tm.get("smooth", 0.0)}
     for stage in ("delaunay", "radii", "alpha", "manifold", "boundary", "fidelity"):
         t[stage] = tm.get(f"mca_{stage}", 0.0)
+    t["simplify"] = tm.get("simplify", 0.0)
     t["validation"] = tm["validate"]  # what it adds to the wall time: the part not hidden by the analyses
     t["repair"] = tm.get("repair", 0.0)
     t["export"] = tm["export"]
@@ -207,9 +208,10 @@ def main() -> None:
 
 
 def table(doc: dict) -> str:
-    stages = ["load", "delaunay", "radii", "alpha", "manifold", "boundary", "fidelity", "validation", "repair", "export", "report", "total"]
-    lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
-             "|---|---|---|" + "---|" * len(stages) + "---|---|---|"]
+    stages = ["load", "smooth", "delaunay", "radii", "alpha", "manifold", "boundary", "fidelity", "simplify", "validation", "repair", "export",
+              "report", "total"]
+    lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | faces written | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
+             "|---|---|---|" + "---|" * len(stages) + "---|---|---|---|"]
     for row in doc["rows"]:
         q = row["qhull"]
         for engine, r in row.get("runs", {"qhull": row["run"]}).items():
@@ -220,8 +222,8 @@ def table(doc: dict) -> str:
             st = r["stages_s"]
             after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"] + st.get("fidelity", 0.0)
             lines.append(
-                f"| {label} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st[s]:.2f}" for s in stages)
-                + f" | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
+                f"| {label} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st.get(s, 0.0):.2f}" for s in stages)
+                + f" | {r['faces']:,} | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
             )
     counted = [(f"{row['input']}, {e}", r["counts"]) for row in doc["rows"] for e, r in row.get("runs", {}).items() if r.get("counts")]
     if counted:

@@ -9,10 +9,15 @@ whether it stayed within the tolerance; the report states the measured largest d
 
 manifold3d's collapses keep the mesh a closed 2-manifold but can fold a face through its neighbours: a noisy
 torus (270k points, smoothed) came out with 89-184 self-intersecting faces at every tolerance tried (0.0025 to
-0.02 mm), PyMeshLab's quadric edge collapse with topology and normals preserved with 4-51, and removing the
-crossing faces and filling the holes moved the surface by up to 0.2 mm and once left it open. So the
-simplified mesh is checked for self-intersections (PyMeshLab, in the same child as the distance), and when it
-has any, every face is kept and the report says why: the files stay printable by construction.
+0.02 mm), PyMeshLab's quadric edge collapse with topology and normals preserved with 4-73 (and 4.5 times
+slower), and removing the crossing faces and filling the holes moved the surface by up to 0.2 mm and once
+left it open. So the simplified mesh is checked for self-intersections (PyMeshLab, in the same child as the
+distance), and where it crosses itself the full-resolution surface is put back: boxes round the crossing
+faces (PATCH_MARGINS x their median edge length wider) are cut out of the simplified solid and filled with
+the full solid's part inside them, both by manifold3d's booleans, so the seams are exact and the result a
+closed 2-manifold (the torus: 184 crossing faces, 172,660 faces simplified, 195,902 patched, none crossing,
+0.3 s). It is checked again; when it still crosses itself at the widest margin, every face is kept and the
+report says why: the files stay printable by construction.
 
 ``run`` simplifies by default to ``printer_tolerance``: a tenth of the finest thing the printer draws
 (the smaller of its layer height and its nozzle), 0.02 mm for 0.2 mm layers; a slicer's own G-code
@@ -25,16 +30,21 @@ from typing import Any
 
 import numpy as np
 
-from printprep.backend import one_sided_distance
+from printprep.backend import checks, one_sided_distance
 from printprep.errors import InputError
 from printprep.mesh import Mesh
+from printprep.repair import drop_unreferenced
+from printprep.validate import DEGENERATE_AREA, shell_labels, shell_volumes, validate
 
-__all__ = ["simplify", "printer_tolerance", "SAFETY", "DEFAULT_ABOVE"]
+__all__ = ["simplify", "printer_tolerance", "patch_note", "SAFETY", "DEFAULT_ABOVE"]
 
 SAFETY = 0.5  # manifold3d is asked for this share of the tolerance (noisy Spot and torus 270k: at 1.0, 0.0263 and 0.0226 mm for 0.02)
 PRINTER_SHARE = 0.1  # the default tolerance: this share of the smaller of the layer height and the nozzle
 DEFAULT_ABOVE = 50_000  # ``run``'s default leaves a part of no more faces than this as it is
 GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has few enough faces
+PATCH_MARGINS = (2.0, 4.0, 8.0)  # x the crossing faces' median edge: the full surface put back round them, narrowest first
+SPECK = 1e-6  # an inside-out shell the patch leaves, holding less than this share of the part's volume, is dropped
+SLIVER_ROUNDS = 4  # rounds of collapsing the patch's degenerate faces
 
 
 def printer_tolerance(profile: Any) -> float:
@@ -62,23 +72,107 @@ def simplify(
     if solid is None:
         return mesh, {**info, "done": False, "why": f"not a closed solid for manifold3d ({status})"}
     step = SAFETY * tolerance if tolerance is not None else 1e-4 * mesh.diagonal
-    out = Mesh.from_manifold(solid.simplify(step), mesh.name)
-    while max_faces is not None and len(out.faces) > max_faces and step < mesh.diagonal:
+    current = solid.simplify(step)
+    while max_faces is not None and current.num_tri() > max_faces and step < mesh.diagonal:
         step *= GROW
-        out = Mesh.from_manifold(solid.simplify(step), mesh.name)
+        current = solid.simplify(step)
+    out = Mesh.from_manifold(current, mesh.name)
+    crossing = _crossing(out)
+    simplified, corners = len(out.faces), out.vertices[out.faces[crossing]]
+    patch: dict[str, Any] | None = None
+    for margin in PATCH_MARGINS:  # manifold3d's collapses can fold a face through its neighbours: put the full surface back there
+        if not crossing.any():
+            break
+        patch = {"crossing_faces": int(crossing.sum()) if patch is None else patch["crossing_faces"], "margin": margin}
+        patched = _tidied(Mesh.from_manifold(_patched(solid, current, corners, margin), mesh.name))
+        failed = validate(patched, self_intersections=False).failed  # the seams: closed, no specks or slivers left
+        patch["failed"] = [c.name for c in failed]
+        if not failed:
+            out, crossing = patched, _crossing(patched)
+            corners = np.concatenate([corners, out.vertices[out.faces[crossing]]])  # the next margin round every crossing found
+    over = patch is not None and max_faces is not None and len(out.faces) > max_faces
+    if crossing.any() or over:
+        assert patch is not None
+        if not crossing.any():
+            tried = f"with the full surface put back round them it had {len(out.faces)} faces, over --max-faces"
+        elif patch["failed"]:
+            tried = f"with the full surface put back round them it failed {', '.join(patch['failed'])}"
+        else:
+            tried = "and still did with the full surface put back round them"
+        return mesh, {**info, "done": False, "faces_tried": simplified,
+                      "why": f"the simplified surface crossed itself at {patch['crossing_faces']} faces, {tried}; every face is kept"}
     moved = one_sided_distance(mesh, out)
-    crossing = int(moved["target_self_intersections"])
-    if crossing:  # manifold3d's collapses can fold a face through its neighbours: printable comes first
-        return mesh, {**info, "done": False, "why": f"the simplified surface crossed itself at {crossing} faces; every face is kept",
-                      "faces_tried": len(out.faces)}
     mesh_out = Mesh(out.vertices, out.faces, mesh.name, list(mesh.warnings))
+    if patch is not None:
+        patch = {"crossing_faces": patch["crossing_faces"], "margin": patch["margin"], "faces_simplified": simplified}
     return mesh_out, {
         **info,
         "done": True,
         "manifold_tolerance": step,
+        "patched": patch,
         "faces_after": len(out.faces),
         "deviation_max": moved["max"],
         "within_tolerance": tolerance is None or moved["max"] <= tolerance,
         "deviation_mean": moved["mean"],
         "volume_change": out.volume / mesh.volume - 1.0 if mesh.volume else 0.0,
     }
+
+
+def _crossing(mesh: Mesh) -> np.ndarray:
+    """(m,) bool: the faces PyMeshLab finds crossing another (its child process)."""
+    return checks(mesh)[1]  # type: ignore[return-value]
+
+
+def patch_note(info: dict[str, Any]) -> str:
+    """What a done simplification put back, as a clause for the outputs ("" when it put back nothing)."""
+    patch = info.get("patched")
+    if not patch:
+        return ""
+    return (f"; the full-resolution surface put back round {patch['crossing_faces']} faces where the simplified one "
+            f"crossed itself ({patch['faces_simplified']} faces before)")
+
+
+def _patched(full: Any, simplified: Any, corners: np.ndarray, margin: float) -> Any:
+    """The ``simplified`` solid with boxes round the crossing faces ``corners`` ((k, 3, 3)), ``margin`` x their median
+    edge wider on every side, cut out and filled with the full-resolution solid ``full`` inside them (manifold3d)."""
+    import manifold3d
+
+    edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
+    pad = margin * float(np.median(edges))
+    boxes = [manifold3d.Manifold.cube(list(hi - lo + 2 * pad)).translate(list(lo - pad))
+             for lo, hi in zip(corners.min(axis=1), corners.max(axis=1), strict=True)]
+    region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
+    return manifold3d.Manifold.batch_boolean([simplified - region, full ^ region], manifold3d.OpType.Add)
+
+
+def _tidied(mesh: Mesh) -> Mesh:
+    """A patched mesh with the boolean's leftovers at the boxes' walls removed: inside-out specks (closed
+    shells of negative volume under SPECK x the part's; the torus: five, 1e-9-1e-4 mm3) dropped, and
+    degenerate faces (cut a thousandth of a millimetre wide where a wall meets the two surfaces close
+    together) removed by collapsing their shortest edge to its midpoint, SLIVER_ROUNDS rounds at most. The
+    caller validates the result; a collapse that breaks the 2-manifold shows there."""
+    n, labels = shell_labels(mesh)
+    if n > 1:
+        volumes = shell_volumes(mesh, labels, n)
+        speck = (volumes < 0) & (-volumes < SPECK * np.abs(volumes).max())
+        mesh = drop_unreferenced(Mesh(mesh.vertices, mesh.faces[~speck[labels]], mesh.name))
+    v, f = mesh.vertices.copy(), mesh.faces
+    tiny = DEGENERATE_AREA * mesh.diagonal**2
+    for _ in range(SLIVER_ROUNDS):
+        tri = v[f]
+        sliver = np.flatnonzero(~(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2 > tiny))
+        if not len(sliver):
+            break
+        into = np.arange(len(v))
+        touched = np.zeros(len(v), bool)
+        for i in sliver:  # each vertex moves once a round: collapses next to each other wait for the next
+            corners = f[i]
+            lengths = np.linalg.norm(v[corners] - v[np.roll(corners, -1)], axis=1)
+            a, b = corners[int(np.argmin(lengths))], np.roll(corners, -1)[int(np.argmin(lengths))]
+            if touched[a] or touched[b]:
+                continue
+            v[a] = (v[a] + v[b]) / 2
+            into[b], touched[a], touched[b] = a, True, True
+        f = into[f]
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
+    return drop_unreferenced(Mesh(v, f, mesh.name))

@@ -100,16 +100,78 @@ def test_simplify_leaves_what_it_cannot_simplify(monkeypatch) -> None:
     assert same is opened and not info["done"] and "manifold3d" in info["why"]
     import printprep.simplify as mod
 
-    real = mod.one_sided_distance
-    monkeypatch.setattr(mod, "one_sided_distance", lambda a, b: {**real(a, b), "target_self_intersections": 3})
+    real = mod._crossing
+
+    def crossing_everywhere(m: Mesh) -> np.ndarray:  # as if every patch still crossed itself
+        crossing = real(m).copy()
+        crossing[:3] = True
+        return crossing
+
+    monkeypatch.setattr(mod, "_crossing", crossing_everywhere)
     mesh = _fine_sphere()
     same, info = simplify(mesh, tolerance=0.02)
-    assert same is mesh and not info["done"] and "crossed itself at 3 faces" in info["why"]
+    assert same is mesh and not info["done"]
+    assert "crossed itself at 3 faces, and still did with the full surface put back" in info["why"]
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="--tolerance"):
             simplify(mesh, tolerance=bad)
     with pytest.raises(InputError, match="--max-faces"):
         simplify(mesh, max_faces=2)
+
+
+def test_where_the_simplified_surface_crosses_itself_the_full_surface_is_put_back(monkeypatch) -> None:
+    """The patch is real (manifold3d's booleans, the seams tidied, validated, checked again); only the first
+    check reports crossings on faces that do not cross, so that a small test has some."""
+    from scipy.spatial import cKDTree
+
+    import printprep.simplify as mod
+    from printprep.validate import validate
+
+    real = mod._crossing
+    calls: list[int] = []
+
+    def crossing_once(m: Mesh) -> np.ndarray:
+        crossing = real(m)
+        calls.append(int(crossing.sum()))
+        if len(calls) == 1:  # the simplified sphere: its faces nearest the +x pole "cross"
+            crossing = m.vertices[m.faces].mean(axis=1)[:, 0] > 9.6
+        return crossing
+
+    monkeypatch.setattr(mod, "_crossing", crossing_once)
+    mesh = _fine_sphere()
+    out, info = simplify(mesh, tolerance=0.02)
+    assert info["done"] and calls == [0, 0]  # checked again after the patch, and nothing crosses
+    patch = info["patched"]
+    assert patch["margin"] == mod.PATCH_MARGINS[0] and patch["crossing_faces"] > 0
+    assert patch["faces_simplified"] < info["faces_after"] < len(mesh.faces)
+    assert validate(out).printable
+    # near the pole the full-resolution vertices are back; away from it the surface is the simplified one
+    kept = cKDTree(mesh.vertices).query(out.vertices)[0] < 1e-5  # manifold3d gives float32 vertices
+    pole = out.vertices[:, 0] > 9.8
+    assert kept[pole].all() and pole.sum() > 0.8 * (mesh.vertices[:, 0] > 9.8).sum()
+    assert info["within_tolerance"] and 0 < info["deviation_max"] <= 0.02
+
+
+def test_a_patch_s_seams_are_tidied() -> None:
+    """What manifold3d's booleans leave at the boxes' walls: a degenerate face is collapsed, an inside-out speck
+    dropped, and the mesh becomes the printable one it was."""
+    from printprep.simplify import _tidied
+    from printprep.validate import validate
+
+    mesh = _fine_sphere()
+    v, f = mesh.vertices, mesh.faces
+    a, b, c = f[0]
+    other = next(i for i, g in enumerate(f) if i and {a, b} <= set(g))  # the face across edge a-b
+    d = next(x for x in f[other] if x not in (a, b))
+    m = len(v)  # a vertex on edge a-b a billionth of its length from a: the two faces next to a are slivers
+    v = np.vstack([v, v[a] + 1e-9 * (v[b] - v[a]), [[0.1, 0.1, 0.1], [0.1, 0.2, 0.1], [0.2, 0.1, 0.1], [0.1, 0.1, 0.2]]])
+    f = np.vstack([np.delete(f, [0, other], axis=0), [[a, m, c], [m, b, c], [b, m, d], [m, a, d]],
+                   m + 1 + np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])])  # the speck, inside out
+    broken = Mesh(v, f, "sphere")
+    assert {c.name for c in validate(broken).failed} == {"degenerate_faces", "normals_outward"}
+    tidy = _tidied(broken)
+    assert validate(tidy).printable and len(tidy.faces) == len(mesh.faces)
+    assert np.allclose(np.sort(np.round(tidy.vertices, 6), axis=0), np.sort(np.round(mesh.vertices, 6), axis=0), atol=1e-6)
 
 
 def test_printer_tolerance_is_a_tenth_of_the_finest_line() -> None:

@@ -36,6 +36,7 @@ from printprep.errors import NotPrintable
 from printprep.export import ORIENTATIONS, not_fitting_message
 from printprep.pipeline import Job, run_job
 from printprep.profiles import list_profiles, load_profile
+from printprep.simplify import patch_note
 
 profiles_app = typer.Typer(help="Printer profiles: list them, show one resolved.", no_args_is_help=True)
 app.add_typer(profiles_app, name="profiles")
@@ -81,7 +82,8 @@ def _summary(result: object) -> None:
         out.print(f"smoothed  noise {sm['noise']:.3g} mm; points moved {sm['moved_mean']:.3g} mm on average, at most {sm['moved_max']:.3g} mm")
     if simp.get("done"):
         tol = f" (tolerance {simp['tolerance']:.3g} mm)" if simp["tolerance"] else ""
-        out.print(f"simplified {simp['faces_before']} -> {simp['faces_after']} faces, the surface moved {simp['deviation_max']:.3g} mm at most{tol}")
+        out.print(f"simplified {simp['faces_before']} -> {simp['faces_after']} faces, the surface moved {simp['deviation_max']:.3g} mm at most{tol}"
+                  + patch_note(simp))
     elif "faces_tried" in simp or "manifold3d" in simp.get("why", ""):  # asked for and not done
         out.print(f"simplified no: {simp['why']}")
     if r.repair is not None and r.repair.steps:  # type: ignore[attr-defined]

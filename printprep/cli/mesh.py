@@ -35,7 +35,7 @@ from printprep.mca.delaunay import ENGINE_NAMES
 from printprep.mca.one_view import check_shell, make_shell
 from printprep.mca.smoothing import smoothed
 from printprep.mesh import Mesh
-from printprep.simplify import simplify
+from printprep.simplify import patch_note, simplify
 from printprep.units import to_mm_factor
 from printprep.validate import cloud_verdict, validate
 
@@ -147,7 +147,7 @@ def mesh(
                   f"at most {smoothing['moved_max'] * factor:.3g} mm")
     if simplified.get("done"):
         out.print(f"simplified {simplified['faces_before']} -> {simplified['faces_after']} faces; the surface moved {simplified['deviation_max']:.3g} mm at most"
-                  + ("" if simplified["within_tolerance"] else f", more than --tolerance {tolerance:g}"))
+                  + ("" if simplified["within_tolerance"] else f", more than --tolerance {tolerance:g}") + patch_note(simplified))
     elif simplified:
         out.print(f"simplified no: {simplified['why']}")
     out.print(f"surface   {len(part.faces)} faces, {val.metrics['shells']} shell(s), volume {val.metrics['volume_mm3']:.6g} mm^3")

@@ -135,6 +135,8 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
     i = r["input"]
     sm, simp, shell = i.get("smoothing") or {}, i.get("simplification") or {}, i.get("shell") or {}
     if sm or simp or shell:
+        from printprep.simplify import patch_note
+
         finish: list[tuple[str, Any]] = []
         if shell:
             th = shell["measured"]
@@ -146,7 +148,7 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
                                      f"at most {_num(sm['moved_max'])} mm" if sm["done"] else f"no ({sm.get('why') or 'not asked'})"))
         if simp:
             finish.append(("simplified", f"{simp['faces_before']} -> {simp['faces_after']} faces; the full-resolution surface is within "
-                                       f"{_num(simp['deviation_max'])} mm of the written one (tolerance {_num(simp['tolerance'])} mm)"
+                                       f"{_num(simp['deviation_max'])} mm of the written one (tolerance {_num(simp['tolerance'])} mm){patch_note(simp)}"
                          if simp["done"] else f"no ({simp['why']})"))
         parts.append("<h2>Surface: shell, smoothing and simplification</h2>")
         parts.append(_table(finish))
