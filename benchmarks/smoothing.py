@@ -9,7 +9,7 @@ diagonal, meshed by the MCA with the defaults as it is (`raw`) and after ``smoot
 scored against the true surface: area (output / truth), the mean distance from 20k samples of the output to
 the truth (in sigma), its p99 (% of the diagonal; the cube's bar: its noise-free p99 + 0.05%), volume error
 (%), manifold3d's status; then the smoothed mesh simplified to 0.02 mm at 100 mm (faces after, the measured
-largest deviation, or why it was not). One process per row; results in benchmarks/results/smoothing.json.
+largest deviation, the crossing faces where the full surface was put back, printprep's verdict; or why not). One process per row; results in benchmarks/results/smoothing.json.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ def row(shape: str, n: int, noise: float) -> list[dict]:
     from printprep.mca import mesh_cloud
     from printprep.mca.smoothing import smooth_points
     from printprep.simplify import simplify
+    from printprep.validate import validate
 
     truth = truth_mesh(shape)
     pts, _ = trimesh.sample.sample_surface(truth, n, seed=1)
@@ -67,7 +68,9 @@ def row(shape: str, n: int, noise: float) -> list[dict]:
         if method == "smooth":
             tol = 0.02 * truth.scale / 100.0  # 0.02 mm at 100 mm
             small, info = simplify(res.mesh, tolerance=tol)
-            r["simplified"] = (f"{info['faces_after']} faces, moved {info['deviation_max'] / tol:.2f} x tol" if info["done"] else info["why"])
+            patched = f", {info['patched']['crossing_faces']} crossing faces put back" if info["done"] and info["patched"] else ""
+            r["simplified"] = (f"{info['faces_after']} faces, moved {info['deviation_max'] / tol:.2f} x tol{patched}, "
+                               f"printable {'yes' if validate(small).printable else 'no'}" if info["done"] else info["why"])
         out.append(r)
     return out
 

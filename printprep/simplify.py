@@ -11,13 +11,15 @@ manifold3d's collapses keep the mesh a closed 2-manifold but can fold a face thr
 torus (270k points, smoothed) came out with 89-184 self-intersecting faces at every tolerance tried (0.0025 to
 0.02 mm), PyMeshLab's quadric edge collapse with topology and normals preserved with 4-73 (and 4.5 times
 slower), and removing the crossing faces and filling the holes moved the surface by up to 0.2 mm and once
-left it open. So the simplified mesh is checked for self-intersections (PyMeshLab, in the same child as the
-distance), and where it crosses itself the full-resolution surface is put back: boxes round the crossing
-faces (PATCH_MARGINS x their median edge length wider) are cut out of the simplified solid and filled with
-the full solid's part inside them, both by manifold3d's booleans, so the seams are exact and the result a
-closed 2-manifold (the torus: 184 crossing faces, 172,660 faces simplified, 195,902 patched, none crossing,
-0.3 s). It is checked again; when it still crosses itself at the widest margin, every face is kept and the
-report says why: the files stay printable by construction.
+left it open. So the simplified mesh is checked for self-intersections (PyMeshLab, in a child), and where it
+crosses itself the full-resolution surface is put back: boxes round the crossing faces (PATCH_MARGINS x their
+median edge length wider) are cut out of the simplified solid and filled with the full solid's part inside
+them, both by manifold3d's booleans, so the seams are exact and the result a closed 2-manifold. What the
+booleans leave at the boxes' walls (inside-out specks, faces a thousandth of a millimetre wide) is tidied
+and the result validated and checked again (the noisy torus: 192 crossing faces, 172,632 faces simplified,
+197,674 patched, printable, none crossing, about 1.4 s for the patch and its checks). When it still crosses itself
+at the widest margin, every face is kept and the report says why: the files stay printable by construction.
+Only then is the deviation measured, once.
 
 ``run`` simplifies by default to ``printer_tolerance``: a tenth of the finest thing the printer draws
 (the smaller of its layer height and its nozzle), 0.02 mm for 0.2 mm layers; a slicer's own G-code
