@@ -226,27 +226,28 @@ def offset_band(mesh: Mesh, *, distance: float, cell: float) -> Mesh:
     return Mesh(v, f, mesh.name)
 
 
-def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray) -> dict[str, float]:
+def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, far: float | None) -> dict[str, Any]:
     import pymeshlab
 
     ms = Mesh(v, f).to_meshset()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
     # every vertex of the sampled mesh, and as many points again on its faces, to their nearest point on the target
     r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=True,
-                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50))
-    ms.set_current_mesh(1)
-    ms.compute_selection_by_self_intersections_per_face()
-    out = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
-    return {**out, "target_self_intersections": int(ms.current_mesh().selected_face_number())}
+                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50), savesample=far is not None)
+    out: dict[str, Any] = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
+    if far is None:
+        return {**out, "far": np.zeros((0, 3))}
+    samples = ms.mesh(2)  # the samples, each with its distance
+    return {**out, "far": samples.vertex_matrix()[samples.vertex_scalar_array() > far]}
 
 
-def one_sided_distance(sampled: Mesh, target: Mesh) -> dict[str, float]:
+def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None) -> dict[str, Any]:
     """How far ``sampled``'s surface lies from ``target``'s (PyMeshLab's Hausdorff distance, one-sided, exact
-    point-to-triangle), and ``target``'s self-intersecting faces: {"max", "mean", "RMS", "n_samples",
-    "target_self_intersections"}, in the meshes' units; one child process."""
+    point-to-triangle): {"max", "mean", "RMS", "n_samples"} in the meshes' units, and "far": the (k, 3) sample
+    points of ``sampled`` farther than ``far`` from ``target`` (none when ``far`` is None); one child process."""
     _guard(sampled, "deviation")
     _guard(target, "deviation")
-    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces)  # type: ignore[no-any-return]
+    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces, far)  # type: ignore[no-any-return]
 
 
 def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:

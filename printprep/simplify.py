@@ -19,7 +19,10 @@ booleans leave at the boxes' walls (inside-out specks, faces a thousandth of a m
 and the result validated and checked again (the noisy torus: 192 crossing faces, 172,632 faces simplified,
 197,674 patched, printable, none crossing, about 1.4 s for the patch and its checks). When it still crosses itself
 at the widest margin, every face is kept and the report says why: the files stay printable by construction.
-Only then is the deviation measured, once.
+Then the deviation is measured; where sample points of the full surface lie farther than the tolerance from
+the simplified one (manifold3d's tolerance is not a bound: smoothed 270k clouds with 0.05% noise moved by
+1.2-11.6 x the tolerance in a few places), the full surface is put back the same way round them, and
+measured again. A part whose put-back seams would cost more faces than simplifying saved keeps every face.
 
 ``run`` simplifies by default to ``printer_tolerance``: a tenth of the finest thing the printer draws
 (the smaller of its layer height and its nozzle), 0.02 mm for 0.2 mm layers; a slicer's own G-code
@@ -79,39 +82,47 @@ def simplify(
         step *= GROW
         current = solid.simplify(step)
     out = Mesh.from_manifold(current, mesh.name)
+    simplified, patch = len(out.faces), {}
     crossing = _crossing(out)
-    simplified, corners = len(out.faces), out.vertices[out.faces[crossing]]
-    patch: dict[str, Any] | None = None
-    for margin in PATCH_MARGINS:  # manifold3d's collapses can fold a face through its neighbours: put the full surface back there
-        if not crossing.any():
-            break
-        patch = {"crossing_faces": int(crossing.sum()) if patch is None else patch["crossing_faces"], "margin": margin}
-        patched = _tidied(Mesh.from_manifold(_patched(solid, current, corners, margin), mesh.name))
-        failed = validate(patched, self_intersections=False).failed  # the seams: closed, no specks or slivers left
-        patch["failed"] = [c.name for c in failed]
-        if not failed:
-            out, crossing = patched, _crossing(patched)
-            corners = np.concatenate([corners, out.vertices[out.faces[crossing]]])  # the next margin round every crossing found
-    over = patch is not None and max_faces is not None and len(out.faces) > max_faces
-    if crossing.any() or over:
-        assert patch is not None
-        if not crossing.any():
-            tried = f"with the full surface put back round them it had {len(out.faces)} faces, over --max-faces"
-        elif patch["failed"]:
-            tried = f"with the full surface put back round them it failed {', '.join(patch['failed'])}"
-        else:
-            tried = "and still did with the full surface put back round them"
+    if crossing.any():  # manifold3d's collapses can fold a face through its neighbours: put the full surface back there
+        corners = out.vertices[out.faces[crossing]]
+        unit = float(np.median(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)))
+        back, margin, failed = _put_back(solid, current, out.name, corners.min(axis=1), corners.max(axis=1), unit,
+                                         lambda m: not _crossing(m).any())
+        found = int(crossing.sum())
+        if back is None:
+            tried = (f"with the full surface put back round them it failed {', '.join(failed)}" if failed
+                     else "and still did with the full surface put back round them")
+            return mesh, {**info, "done": False, "faces_tried": simplified,
+                          "why": f"the simplified surface crossed itself at {found} faces, {tried}; every face is kept"}
+        out, patch = back, {"crossing_faces": found, "margin": margin}
+    moved = one_sided_distance(mesh, out, far=tolerance if max_faces is None else None)
+    if len(moved["far"]):  # manifold3d's tolerance is not a bound: put the full surface back where it moved too far
+        base, _ = out.to_manifold()
+        far = moved["far"]
+        unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
+        measured: list[dict[str, Any]] = []
+
+        def within(m: Mesh) -> bool:
+            measured.append(one_sided_distance(mesh, m))
+            return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
+
+        back, margin, _ = _put_back(solid, base, out.name, far, far, unit, within)
+        if back is not None:
+            out, moved = back, measured[-1]
+            patch = {**patch, "far_points": len(far), "far_margin": margin}
+    if patch and len(out.faces) >= len(mesh.faces):  # the seams of what was put back cost more faces than simplifying saved
         return mesh, {**info, "done": False, "faces_tried": simplified,
-                      "why": f"the simplified surface crossed itself at {patch['crossing_faces']} faces, {tried}; every face is kept"}
-    moved = one_sided_distance(mesh, out)
-    mesh_out = Mesh(out.vertices, out.faces, mesh.name, list(mesh.warnings))
-    if patch is not None:
-        patch = {"crossing_faces": patch["crossing_faces"], "margin": patch["margin"], "faces_simplified": simplified}
-    return mesh_out, {
+                      "why": f"with the full surface put back where it was needed it had {len(out.faces)} faces, no fewer faces; every face is kept"}
+    if "crossing_faces" in patch and max_faces is not None and len(out.faces) > max_faces:
+        return mesh, {**info, "done": False, "faces_tried": simplified,
+                      "why": (f"the simplified surface crossed itself at {patch['crossing_faces']} faces; with the full surface put "
+                              f"back round them it had {len(out.faces)} faces, over --max-faces; every face is kept")}
+    return Mesh(out.vertices, out.faces, mesh.name, list(mesh.warnings)), {
         **info,
         "done": True,
         "manifold_tolerance": step,
-        "patched": patch,
+        "patched": {**patch, "faces_simplified": simplified} if patch else None,
         "faces_after": len(out.faces),
         "deviation_max": moved["max"],
         "within_tolerance": tolerance is None or moved["max"] <= tolerance,
@@ -127,24 +138,33 @@ def _crossing(mesh: Mesh) -> np.ndarray:
 
 def patch_note(info: dict[str, Any]) -> str:
     """What a done simplification put back, as a clause for the outputs ("" when it put back nothing)."""
-    patch = info.get("patched")
-    if not patch:
-        return ""
-    return (f"; the full-resolution surface put back round {patch['crossing_faces']} faces where the simplified one "
-            f"crossed itself ({patch['faces_simplified']} faces before)")
+    patch = info.get("patched") or {}
+    where = ([f"round {patch['crossing_faces']} faces where the simplified one crossed itself"] if "crossing_faces" in patch else []) + (
+        [f"where {patch['far_points']} points of it lay farther than the tolerance"] if "far_points" in patch else [])
+    return f"; the full-resolution surface put back {' and '.join(where)} ({patch['faces_simplified']} faces before)" if where else ""
 
 
-def _patched(full: Any, simplified: Any, corners: np.ndarray, margin: float) -> Any:
-    """The ``simplified`` solid with boxes round the crossing faces ``corners`` ((k, 3, 3)), ``margin`` x their median
-    edge wider on every side, cut out and filled with the full-resolution solid ``full`` inside them (manifold3d)."""
+def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np.ndarray, unit: float,
+              cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
+    """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each), PATCH_MARGINS x ``unit`` wider on
+    every side (narrowest first), cut out and filled with the full-resolution solid ``full`` inside them
+    (manifold3d's booleans), the seams tidied, until the result validates and ``cleared(result)``:
+    (the mesh, the margin, []), or (None, None, the checks the last one failed)."""
     import manifold3d
 
-    edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
-    pad = margin * float(np.median(edges))
-    boxes = [manifold3d.Manifold.cube(list(hi - lo + 2 * pad)).translate(list(lo - pad))
-             for lo, hi in zip(corners.min(axis=1), corners.max(axis=1), strict=True)]
-    region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
-    return manifold3d.Manifold.batch_boolean([simplified - region, full ^ region], manifold3d.OpType.Add)
+    failed: list[str] = []
+    for margin in PATCH_MARGINS:
+        pad = margin * unit
+        cells = np.unique(np.floor(lows / pad), axis=0) if lows is highs else None
+        lo, hi = (cells * pad, (cells + 1) * pad) if cells is not None else (lows, highs)  # points: one box per cell
+        boxes = [manifold3d.Manifold.cube(list(b - a + 2 * pad)).translate(list(a - pad)) for a, b in zip(lo, hi, strict=True)]
+        region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
+        patched = _tidied(Mesh.from_manifold(manifold3d.Manifold.batch_boolean([simplified - region, full ^ region],
+                                                                               manifold3d.OpType.Add), name))
+        failed = [c.name for c in validate(patched, self_intersections=False).failed]  # the seams: closed, no specks or slivers
+        if not failed and cleared(patched):
+            return patched, margin, []
+    return None, None, failed
 
 
 def _tidied(mesh: Mesh) -> Mesh:

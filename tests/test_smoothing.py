@@ -152,6 +152,30 @@ def test_where_the_simplified_surface_crosses_itself_the_full_surface_is_put_bac
     assert info["within_tolerance"] and 0 < info["deviation_max"] <= 0.02
 
 
+def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back(monkeypatch) -> None:
+    """manifold3d asked for twice the tolerance moves a rough sphere (as a scan's) farther than it in a few
+    places: those get the full surface back, and the result is measured within the tolerance."""
+    import printprep.simplify as mod
+    from printprep.validate import validate
+
+    sphere = _fine_sphere()
+    rough = sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1)))
+    mesh = Mesh(rough, sphere.faces, "rough")
+    unpatched = Mesh.from_manifold(mesh.to_manifold()[0].simplify(2 * 0.02))
+    assert mod.one_sided_distance(mesh, unpatched)["max"] > 0.02  # what the patch has to mend
+    monkeypatch.setattr(mod, "SAFETY", 2.0)
+    out, info = simplify(mesh, tolerance=0.02)
+    assert info["done"] and info["within_tolerance"] and info["deviation_max"] <= 0.02
+    patch = info["patched"]
+    assert patch["far_points"] > 0 and patch["far_margin"] in mod.PATCH_MARGINS and "crossing_faces" not in patch
+    assert len(unpatched.faces) == patch["faces_simplified"] < info["faces_after"] < 0.8 * len(mesh.faces)
+    assert validate(out).printable
+    assert "points of it lay farther than the tolerance" in mod.patch_note(info)
+    monkeypatch.setattr(mod, "SAFETY", 6.0)  # far everywhere: putting it all back would be no simplification
+    same, info = simplify(mesh, tolerance=0.005)
+    assert same is mesh and not info["done"] and "no fewer faces" in info["why"]
+
+
 def test_a_patch_s_seams_are_tidied() -> None:
     """What manifold3d's booleans leave at the boxes' walls: a degenerate face is collapsed, an inside-out speck
     dropped, and the mesh becomes the printable one it was."""
