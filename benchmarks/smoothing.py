@@ -45,7 +45,7 @@ def row(shape: str, n: int, noise: float) -> list[dict]:
 
     from printprep.mca import mesh_cloud
     from printprep.mca.smoothing import smooth_points
-    from printprep.simplify import simplify
+    from printprep.simplify import patch_note, simplify
     from printprep.validate import validate
 
     truth = truth_mesh(shape)
@@ -68,8 +68,7 @@ def row(shape: str, n: int, noise: float) -> list[dict]:
         if method == "smooth":
             tol = 0.02 * truth.scale / 100.0  # 0.02 mm at 100 mm
             small, info = simplify(res.mesh, tolerance=tol)
-            patched = f", {info['patched']['crossing_faces']} crossing faces put back" if info["done"] and info["patched"] else ""
-            r["simplified"] = (f"{info['faces_after']} faces, moved {info['deviation_max'] / tol:.2f} x tol{patched}, "
+            r["simplified"] = (f"{info['faces_after']} faces, moved {info['deviation_max'] / tol:.2f} x tol{patch_note(info)}, "
                                f"printable {'yes' if validate(small).printable else 'no'}" if info["done"] else info["why"])
         out.append(r)
     return out

@@ -140,7 +140,7 @@ def patch_note(info: dict[str, Any]) -> str:
     """What a done simplification put back, as a clause for the outputs ("" when it put back nothing)."""
     patch = info.get("patched") or {}
     where = ([f"round {patch['crossing_faces']} faces where the simplified one crossed itself"] if "crossing_faces" in patch else []) + (
-        [f"where {patch['far_points']} points of it lay farther than the tolerance"] if "far_points" in patch else [])
+        [f"where {patch['far_points']} point{'s' if patch['far_points'] != 1 else ''} of it lay farther than the tolerance"] if "far_points" in patch else [])
     return f"; the full-resolution surface put back {' and '.join(where)} ({patch['faces_simplified']} faces before)" if where else ""
 
 
@@ -171,8 +171,8 @@ def _tidied(mesh: Mesh) -> Mesh:
     """A patched mesh with the boolean's leftovers at the boxes' walls removed: inside-out specks (closed
     shells of negative volume under SPECK x the part's; the torus: five, 1e-9-1e-4 mm3) dropped, and
     degenerate faces (cut a thousandth of a millimetre wide where a wall meets the two surfaces close
-    together) removed by collapsing their shortest edge to its midpoint, SLIVER_ROUNDS rounds at most. The
-    caller validates the result; a collapse that breaks the 2-manifold shows there."""
+    together) removed by collapsing their shortest edge to its midpoint (the shortest that keeps the mesh a
+    2-manifold, by the link condition), SLIVER_ROUNDS rounds at most. The caller validates the result."""
     n, labels = shell_labels(mesh)
     if n > 1:
         volumes = shell_volumes(mesh, labels, n)
@@ -187,14 +187,24 @@ def _tidied(mesh: Mesh) -> Mesh:
             break
         into = np.arange(len(v))
         touched = np.zeros(len(v), bool)
-        for i in sliver:  # each vertex moves once a round: collapses next to each other wait for the next
+        order = np.argsort(f.ravel(), kind="stable")  # vertex -> its faces
+        starts = np.searchsorted(f.ravel()[order], np.arange(len(v) + 1))
+        for i in sliver:  # a collapse per sliver, none in another's ring this round: the next round sees the new mesh
             corners = f[i]
             lengths = np.linalg.norm(v[corners] - v[np.roll(corners, -1)], axis=1)
-            a, b = corners[int(np.argmin(lengths))], np.roll(corners, -1)[int(np.argmin(lengths))]
-            if touched[a] or touched[b]:
-                continue
-            v[a] = (v[a] + v[b]) / 2
-            into[b], touched[a], touched[b] = a, True, True
+            for k in np.argsort(lengths):  # its shortest edge whose collapse keeps the 2-manifold (the link condition)
+                a, b = corners[k], corners[(k + 1) % 3]
+                fa, fb = order[starts[a]:starts[a + 1]] // 3, order[starts[b]:starts[b + 1]] // 3
+                ring = np.unique(np.concatenate([fa, fb]))
+                if touched[f[ring]].any():
+                    break
+                shared = np.intersect1d(fa, fb)
+                opposite = {int(x) for x in f[shared].ravel()} - {int(a), int(b)}
+                if set(np.intersect1d(f[fa].ravel(), f[fb].ravel()).tolist()) - {int(a), int(b)} == opposite and len(shared) == 2:
+                    v[a] = (v[a] + v[b]) / 2
+                    into[b] = a
+                    touched[f[ring]] = True
+                    break
         f = into[f]
         f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
     return drop_unreferenced(Mesh(v, f, mesh.name))
