@@ -24,7 +24,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh
 
-__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "offset_band", "one_sided_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "offset_band", "one_sided_distance", "points_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
 
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -226,7 +226,7 @@ def offset_band(mesh: Mesh, *, distance: float, cell: float) -> Mesh:
     return Mesh(v, f, mesh.name)
 
 
-def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, far: float | None) -> dict[str, Any]:
+def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, far: float | None, near: float | None) -> dict[str, Any]:
     import pymeshlab
 
     ms = Mesh(v, f).to_meshset()
@@ -237,17 +237,46 @@ def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, far
     out: dict[str, Any] = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
     if far is None:
         return {**out, "far": np.zeros((0, 3))}
-    samples = ms.mesh(2)  # the samples, each with its distance
-    return {**out, "far": samples.vertex_matrix()[samples.vertex_scalar_array() > far]}
+    closest, distances, samples = ms.mesh(2).vertex_matrix(), ms.mesh(2).vertex_scalar_array(), ms.mesh(3).vertex_matrix()  # PyMeshLab adds the closest points, then the samples
+    out["far"] = samples[distances > far]
+    if near is not None and len(out["far"]):
+        from scipy.spatial import cKDTree
+
+        close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
+        out.update(near=samples[close], rest_max=float(distances[~close].max(initial=0.0)), rest_sum=float(distances[~close].sum()))
+    return out
 
 
-def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None) -> dict[str, Any]:
+def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, near: float | None = None) -> dict[str, Any]:
     """How far ``sampled``'s surface lies from ``target``'s (PyMeshLab's Hausdorff distance, one-sided, exact
     point-to-triangle): {"max", "mean", "RMS", "n_samples"} in the meshes' units, and "far": the (k, 3) sample
-    points of ``sampled`` farther than ``far`` from ``target`` (none when ``far`` is None); one child process."""
+    points of ``sampled`` farther than ``far`` from ``target`` (none when ``far`` is None). With ``near`` too, and
+    far points found: "near", the samples whose nearest point on ``target`` lies within ``near`` of a far point,
+    and the largest distance and the sum of the distances of the others ("rest_max", "rest_sum"), so that a
+    target changed only there can be measured again at those samples (``points_distance``). One child process."""
     _guard(sampled, "deviation")
     _guard(target, "deviation")
-    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces, far)  # type: ignore[no-any-return]
+    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces, far, near)  # type: ignore[no-any-return]
+
+
+def _points_distance(points: np.ndarray, tv: np.ndarray, tf: np.ndarray) -> dict[str, float]:
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=points))
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
+    r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=False,
+                                  samplenum=len(points), maxdist=pymeshlab.PercentageValue(50))
+    return {key: float(r[key]) for key in ("max", "mean", "n_samples")}
+
+
+def points_distance(points: np.ndarray, target: Mesh) -> dict[str, float]:
+    """How far each of ``points`` ((k, 3)) lies from ``target``'s surface, exact point-to-triangle (PyMeshLab):
+    {"max", "mean", "n_samples"}; one child process."""
+    _guard(target, "deviation")
+    if not len(points):
+        return {"max": 0.0, "mean": 0.0, "n_samples": 0.0}
+    return isolated("deviation", _points_distance, np.ascontiguousarray(points, dtype=np.float64), target.vertices, target.faces)  # type: ignore[no-any-return]
 
 
 def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:

@@ -22,7 +22,9 @@ at the widest margin, every face is kept and the report says why: the files stay
 Then the deviation is measured; where sample points of the full surface lie farther than the tolerance from
 the simplified one (manifold3d's tolerance is not a bound: smoothed 270k clouds with 0.05% noise moved by
 1.2-11.6 x the tolerance in a few places), the full surface is put back the same way round them, and
-measured again. A part whose put-back seams would cost more faces than simplifying saved keeps every face.
+measured again at the samples whose nearest point lay within NEAR x the widest margin of them (elsewhere the
+surface is unchanged, so their distances stand: the figure stated is the full measurement's, bounded from
+above). A part whose put-back seams would cost more faces than simplifying saved keeps every face.
 
 ``run`` simplifies by default to ``printer_tolerance``: a tenth of the finest thing the printer draws
 (the smaller of its layer height and its nozzle), 0.02 mm for 0.2 mm layers; a slicer's own G-code
@@ -35,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from printprep.backend import checks, one_sided_distance
+from printprep.backend import checks, one_sided_distance, points_distance
 from printprep.errors import InputError
 from printprep.mesh import Mesh
 from printprep.repair import drop_unreferenced
@@ -50,6 +52,7 @@ GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has
 PATCH_MARGINS = (2.0, 4.0, 8.0)  # x the crossing faces' median edge: the full surface put back round them, narrowest first
 SPECK = 1e-6  # an inside-out shell the patch leaves, holding less than this share of the part's volume, is dropped
 SLIVER_ROUNDS = 4  # rounds of collapsing the patch's degenerate faces
+NEAR = 4.0  # x the widest margin: a box round a far point lies within this of it (a cell and a margin each side: 2 sqrt 3 < 4)
 
 
 def printer_tolerance(profile: Any) -> float:
@@ -96,18 +99,20 @@ def simplify(
             return mesh, {**info, "done": False, "faces_tried": simplified,
                           "why": f"the simplified surface crossed itself at {found} faces, {tried}; every face is kept"}
         out, patch = back, {"crossing_faces": found, "margin": margin}
-    moved = one_sided_distance(mesh, out, far=tolerance if max_faces is None else None)
+    unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
+    reach = NEAR * PATCH_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
+    moved = one_sided_distance(mesh, out, far=tolerance if max_faces is None else None, near=reach)
     if len(moved["far"]):  # manifold3d's tolerance is not a bound: put the full surface back where it moved too far
         base, _ = out.to_manifold()
-        far = moved["far"]
-        unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
+        far, n = moved["far"], moved["n_samples"]
         measured: list[dict[str, Any]] = []
 
-        def within(m: Mesh) -> bool:
-            measured.append(one_sided_distance(mesh, m))
+        def within(m: Mesh) -> bool:  # measured again at the samples whose nearest point may have changed
+            again = points_distance(moved["near"], m)
+            measured.append({"max": max(moved["rest_max"], again["max"]), "mean": (moved["rest_sum"] + again["mean"] * len(moved["near"])) / n})
             return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
 
-        back, margin, _ = _put_back(solid, base, out.name, far, far, unit, within)
+        back, margin, _ = _put_back(solid, base, out.name, far, None, unit, within)
         if back is not None:
             out, moved = back, measured[-1]
             patch = {**patch, "far_points": len(far), "far_margin": margin}
@@ -144,10 +149,10 @@ def patch_note(info: dict[str, Any]) -> str:
     return f"; the full-resolution surface put back {' and '.join(where)} ({patch['faces_simplified']} faces before)" if where else ""
 
 
-def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np.ndarray, unit: float,
+def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np.ndarray | None, unit: float,
               cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
-    """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each), PATCH_MARGINS x ``unit`` wider on
-    every side (narrowest first), cut out and filled with the full-resolution solid ``full`` inside them
+    """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each; ``highs`` None: ``lows`` are points,
+    one box per cell of the margin's size they fall in), PATCH_MARGINS x ``unit`` wider on every side (narrowest first), cut out and filled with the full-resolution solid ``full`` inside them
     (manifold3d's booleans), the seams tidied, until the result validates and ``cleared(result)``:
     (the mesh, the margin, []), or (None, None, the checks the last one failed)."""
     import manifold3d
@@ -155,8 +160,11 @@ def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np
     failed: list[str] = []
     for margin in PATCH_MARGINS:
         pad = margin * unit
-        cells = np.unique(np.floor(lows / pad), axis=0) if lows is highs else None
-        lo, hi = (cells * pad, (cells + 1) * pad) if cells is not None else (lows, highs)  # points: one box per cell
+        if highs is None:
+            cells = np.unique(np.floor(lows / pad), axis=0)
+            lo, hi = cells * pad, (cells + 1) * pad
+        else:
+            lo, hi = lows, highs
         boxes = [manifold3d.Manifold.cube(list(b - a + 2 * pad)).translate(list(a - pad)) for a, b in zip(lo, hi, strict=True)]
         region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
         patched = _tidied(Mesh.from_manifold(manifold3d.Manifold.batch_boolean([simplified - region, full ^ region],

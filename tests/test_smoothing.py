@@ -170,6 +170,8 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     assert patch["far_points"] > 0 and patch["far_margin"] in mod.PATCH_MARGINS and "crossing_faces" not in patch
     assert len(unpatched.faces) == patch["faces_simplified"] < info["faces_after"] < 0.8 * len(mesh.faces)
     assert validate(out).printable
+    again = mod.one_sided_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
+    assert again["max"] <= info["deviation_max"] + 1e-9 and again["mean"] == pytest.approx(info["deviation_mean"], rel=0.1)
     assert "points of it lay farther than the tolerance" in mod.patch_note(info)
     monkeypatch.setattr(mod, "SAFETY", 6.0)  # far everywhere: putting it all back would be no simplification
     same, info = simplify(mesh, tolerance=0.005)
