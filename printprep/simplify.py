@@ -50,7 +50,7 @@ PRINTER_SHARE = 0.1  # the default tolerance: this share of the smaller of the l
 DEFAULT_ABOVE = 50_000  # ``run``'s default leaves a part of no more faces than this as it is
 GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has few enough faces
 PATCH_MARGINS = (2.0, 4.0, 8.0)  # x the crossing faces' median edge: the full surface put back round them, narrowest first
-SPECK = 1e-6  # an inside-out shell the patch leaves, holding less than this share of the part's volume, is dropped
+SPECK = 1e-6  # a shell the patch adds, holding less than this share of the part's volume, is dropped
 SLIVER_ROUNDS = 4  # rounds of collapsing the patch's degenerate faces
 NEAR = 4.0  # x the widest margin: a box round a far point lies within this of it (a cell and a margin each side: 2 sqrt 3 < 4)
 
@@ -85,12 +85,12 @@ def simplify(
         step *= GROW
         current = solid.simplify(step)
     out = Mesh.from_manifold(current, mesh.name)
-    simplified, patch = len(out.faces), {}
+    simplified, patch, shells = len(out.faces), {}, shell_labels(mesh)[0]
     crossing = _crossing(out)
     if crossing.any():  # manifold3d's collapses can fold a face through its neighbours: put the full surface back there
         corners = out.vertices[out.faces[crossing]]
         unit = float(np.median(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)))
-        back, margin, failed = _put_back(solid, current, out.name, corners.min(axis=1), corners.max(axis=1), unit,
+        back, margin, failed = _put_back(solid, current, out.name, shells, corners.min(axis=1), corners.max(axis=1), unit,
                                          lambda m: not _crossing(m).any())
         found = int(crossing.sum())
         if back is None:
@@ -112,7 +112,7 @@ def simplify(
             measured.append({"max": max(moved["rest_max"], again["max"]), "mean": (moved["rest_sum"] + again["mean"] * len(moved["near"])) / n})
             return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
 
-        back, margin, _ = _put_back(solid, base, out.name, far, None, unit, within)
+        back, margin, _ = _put_back(solid, base, out.name, shells, far, None, unit, within)
         if back is not None:
             out, moved = back, measured[-1]
             patch = {**patch, "far_points": len(far), "far_margin": margin}
@@ -149,11 +149,11 @@ def patch_note(info: dict[str, Any]) -> str:
     return f"; the full-resolution surface put back {' and '.join(where)} ({patch['faces_simplified']} faces before)" if where else ""
 
 
-def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np.ndarray | None, unit: float,
+def _put_back(full: Any, simplified: Any, name: str, shells: int, lows: np.ndarray, highs: np.ndarray | None, unit: float,
               cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
     """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each; ``highs`` None: ``lows`` are points,
     one box per cell of the margin's size they fall in), PATCH_MARGINS x ``unit`` wider on every side (narrowest first), cut out and filled with the full-resolution solid ``full`` inside them
-    (manifold3d's booleans), the seams tidied, until the result validates and ``cleared(result)``:
+    (manifold3d's booleans), the seams tidied, until the result validates, has the part's ``shells`` and ``cleared(result)``:
     (the mesh, the margin, []), or (None, None, the checks the last one failed)."""
     import manifold3d
 
@@ -168,23 +168,27 @@ def _put_back(full: Any, simplified: Any, name: str, lows: np.ndarray, highs: np
         boxes = [manifold3d.Manifold.cube(list(b - a + 2 * pad)).translate(list(a - pad)) for a, b in zip(lo, hi, strict=True)]
         region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
         patched = _tidied(Mesh.from_manifold(manifold3d.Manifold.batch_boolean([simplified - region, full ^ region],
-                                                                               manifold3d.OpType.Add), name))
+                                                                               manifold3d.OpType.Add), name), shells)
         failed = [c.name for c in validate(patched, self_intersections=False).failed]  # the seams: closed, no specks or slivers
+        failed += ["shells"] if shell_labels(patched)[0] != shells else []
         if not failed and cleared(patched):
             return patched, margin, []
     return None, None, failed
 
 
-def _tidied(mesh: Mesh) -> Mesh:
-    """A patched mesh with the boolean's leftovers at the boxes' walls removed: inside-out specks (closed
-    shells of negative volume under SPECK x the part's; the torus: five, 1e-9-1e-4 mm3) dropped, and
+def _tidied(mesh: Mesh, shells: int) -> Mesh:
+    """A patched mesh with the boolean's leftovers at the boxes' walls removed: specks (closed shells beyond the
+    part's own ``shells``, each under SPECK x the part's volume; the noisy torus: five inside out, 1e-9-1e-4 mm3;
+    the noisy 1M Spot: one crumb outside) dropped, and
     degenerate faces (cut a thousandth of a millimetre wide where a wall meets the two surfaces close
     together) removed by collapsing their shortest edge to its midpoint (the shortest that keeps the mesh a
     2-manifold, by the link condition), SLIVER_ROUNDS rounds at most. The caller validates the result."""
     n, labels = shell_labels(mesh)
-    if n > 1:
-        volumes = shell_volumes(mesh, labels, n)
-        speck = (volumes < 0) & (-volumes < SPECK * np.abs(volumes).max())
+    if n > shells:
+        volumes = np.abs(shell_volumes(mesh, labels, n))
+        speck = np.zeros(n, bool)
+        speck[np.argsort(-volumes)[shells:]] = True  # beyond the part's own shells, the smallest ...
+        speck &= volumes < SPECK * volumes.max()  # ... that are specks
         mesh = drop_unreferenced(Mesh(mesh.vertices, mesh.faces[~speck[labels]], mesh.name))
     v, f = mesh.vertices.copy(), mesh.faces
     tiny = DEGENERATE_AREA * mesh.diagonal**2

@@ -180,7 +180,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
 
 def test_a_patch_s_seams_are_tidied() -> None:
     """What manifold3d's booleans leave at the boxes' walls: a degenerate face is collapsed, an inside-out speck
-    dropped, and the mesh becomes the printable one it was."""
+    and a crumb outside dropped, and the mesh becomes the printable one-shell part it was."""
     from printprep.simplify import _tidied
     from printprep.validate import validate
 
@@ -190,13 +190,15 @@ def test_a_patch_s_seams_are_tidied() -> None:
     other = next(i for i, g in enumerate(f) if i and {a, b} <= set(g))  # the face across edge a-b
     d = next(x for x in f[other] if x not in (a, b))
     m = len(v)  # a vertex on edge a-b a billionth of its length from a: the two faces next to a are slivers
-    v = np.vstack([v, v[a] + 1e-9 * (v[b] - v[a]), [[0.1, 0.1, 0.1], [0.1, 0.2, 0.1], [0.2, 0.1, 0.1], [0.1, 0.1, 0.2]]])
+    tetra = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0], [0.1, 0.0, 0.0], [0.0, 0.0, 0.1]])
+    v = np.vstack([v, v[a] + 1e-9 * (v[b] - v[a]), tetra + 0.1, tetra + [12.0, 0.0, 0.0]])
     f = np.vstack([np.delete(f, [0, other], axis=0), [[a, m, c], [m, b, c], [b, m, d], [m, a, d]],
-                   m + 1 + np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])])  # the speck, inside out
+                   m + 1 + np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]),  # a speck inside, inside out
+                   m + 5 + np.array([[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])])  # a crumb outside
     broken = Mesh(v, f, "sphere")
     assert {c.name for c in validate(broken).failed} == {"degenerate_faces", "normals_outward"}
-    tidy = _tidied(broken)
-    assert validate(tidy).printable and len(tidy.faces) == len(mesh.faces)
+    tidy = _tidied(broken, 1)
+    assert validate(tidy).printable and len(tidy.faces) == len(mesh.faces) and validate(tidy).metrics["shells"] == 1
     assert np.allclose(np.sort(np.round(tidy.vertices, 6), axis=0), np.sort(np.round(mesh.vertices, 6), axis=0), atol=1e-6)
 
 
