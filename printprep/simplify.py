@@ -85,37 +85,19 @@ def simplify(
         step *= GROW
         current = solid.simplify(step)
     out = Mesh.from_manifold(current, mesh.name)
-    simplified, patch, shells = len(out.faces), {}, shell_labels(mesh)[0]
+    simplified, shells = len(out.faces), shell_labels(mesh)[0]
     crossing = _crossing(out)
+    patch: dict[str, Any] = {}
     if crossing.any():  # manifold3d's collapses can fold a face through its neighbours: put the full surface back there
-        corners = out.vertices[out.faces[crossing]]
-        unit = float(np.median(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)))
-        back, margin, failed = _put_back(solid, current, out.name, shells, corners.min(axis=1), corners.max(axis=1), unit,
-                                         lambda m: not _crossing(m).any())
-        found = int(crossing.sum())
+        back, margin, failed = _uncrossed(solid, current, out, crossing, shells)
         if back is None:
             tried = (f"with the full surface put back round them it failed {', '.join(failed)}" if failed
                      else "and still did with the full surface put back round them")
             return mesh, {**info, "done": False, "faces_tried": simplified,
-                          "why": f"the simplified surface crossed itself at {found} faces, {tried}; every face is kept"}
-        out, patch = back, {"crossing_faces": found, "margin": margin}
-    unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
-    reach = NEAR * PATCH_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
-    moved = one_sided_distance(mesh, out, far=tolerance if max_faces is None else None, near=reach)
-    if len(moved["far"]):  # manifold3d's tolerance is not a bound: put the full surface back where it moved too far
-        base, _ = out.to_manifold()
-        far, n = moved["far"], moved["n_samples"]
-        measured: list[dict[str, Any]] = []
-
-        def within(m: Mesh) -> bool:  # measured again at the samples whose nearest point may have changed
-            again = points_distance(moved["near"], m)
-            measured.append({"max": max(moved["rest_max"], again["max"]), "mean": (moved["rest_sum"] + again["mean"] * len(moved["near"])) / n})
-            return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
-
-        back, margin, _ = _put_back(solid, base, out.name, shells, far, None, unit, within)
-        if back is not None:
-            out, moved = back, measured[-1]
-            patch = {**patch, "far_points": len(far), "far_margin": margin}
+                          "why": f"the simplified surface crossed itself at {int(crossing.sum())} faces, {tried}; every face is kept"}
+        out, patch = back, {"crossing_faces": int(crossing.sum()), "margin": margin}
+    out, moved, far = _within(mesh, solid, out, shells, tolerance if max_faces is None else None)
+    patch.update(far)
     if patch and len(out.faces) >= len(mesh.faces):  # the seams of what was put back cost more faces than simplifying saved
         return mesh, {**info, "done": False, "faces_tried": simplified,
                       "why": f"with the full surface put back where it was needed it had {len(out.faces)} faces, no fewer faces; every face is kept"}
@@ -134,6 +116,36 @@ def simplify(
         "deviation_mean": moved["mean"],
         "volume_change": out.volume / mesh.volume - 1.0 if mesh.volume else 0.0,
     }
+
+
+def _uncrossed(full: Any, simplified: Any, out: Mesh, crossing: np.ndarray, shells: int) -> tuple[Mesh | None, float | None, list[str]]:
+    """``out`` (``simplified`` as a mesh) with the full surface put back round its ``crossing`` faces until none crosses."""
+    corners = out.vertices[out.faces[crossing]]
+    unit = float(np.median(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)))
+    return _put_back(full, simplified, out.name, shells, corners.min(axis=1), corners.max(axis=1), unit, lambda m: not _crossing(m).any())
+
+
+def _within(mesh: Mesh, full: Any, out: Mesh, shells: int, tolerance: float | None) -> tuple[Mesh, dict[str, Any], dict[str, Any]]:
+    """(the mesh, how far the full-resolution ``mesh`` lies from it, what was put back): ``out`` measured and,
+    where sample points of ``mesh`` lie farther than ``tolerance`` from it (manifold3d's tolerance is not a
+    bound), with the full surface put back round them and measured again at the samples whose nearest point
+    may have changed; ``out`` as it is when that does not bring it within."""
+    unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
+    reach = NEAR * PATCH_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
+    moved = one_sided_distance(mesh, out, far=tolerance, near=reach)
+    far = moved["far"]
+    if tolerance is None or not len(far):
+        return out, moved, {}
+    measured: list[dict[str, Any]] = []
+
+    def cleared(m: Mesh) -> bool:
+        again = points_distance(moved["near"], m)
+        measured.append({"max": max(moved["rest_max"], again["max"]),
+                         "mean": (moved["rest_sum"] + again["mean"] * len(moved["near"])) / moved["n_samples"]})
+        return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
+
+    back, margin, _ = _put_back(full, out.to_manifold()[0], out.name, shells, far, None, unit, cleared)
+    return (back, measured[-1], {"far_points": len(far), "far_margin": margin}) if back is not None else (out, moved, {})
 
 
 def _crossing(mesh: Mesh) -> np.ndarray:
