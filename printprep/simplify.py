@@ -39,7 +39,7 @@ import numpy as np
 
 from printprep.backend import checks, one_sided_distance, points_distance
 from printprep.errors import InputError
-from printprep.mesh import Mesh
+from printprep.mesh import Mesh, face_areas
 from printprep.repair import drop_unreferenced
 from printprep.validate import DEGENERATE_AREA, shell_labels, shell_volumes, validate
 
@@ -164,9 +164,10 @@ def patch_note(info: dict[str, Any]) -> str:
 def _put_back(full: Any, simplified: Any, name: str, shells: int, lows: np.ndarray, highs: np.ndarray | None, unit: float,
               cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
     """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each; ``highs`` None: ``lows`` are points,
-    one box per cell of the margin's size they fall in), PATCH_MARGINS x ``unit`` wider on every side (narrowest first), cut out and filled with the full-resolution solid ``full`` inside them
-    (manifold3d's booleans), the seams tidied, until the result validates, has the part's ``shells`` and ``cleared(result)``:
-    (the mesh, the margin, []), or (None, None, the checks the last one failed)."""
+    one box per cell of the margin's size they fall in), PATCH_MARGINS x ``unit`` wider on every side (narrowest
+    first), cut out and filled with the full-resolution solid ``full`` inside them (manifold3d's booleans), the
+    seams tidied, until the result validates, has the part's ``shells`` and ``cleared(result)``: (the mesh, the
+    margin, []), or (None, None, the checks the last one failed)."""
     import manifold3d
 
     failed: list[str] = []
@@ -181,8 +182,8 @@ def _put_back(full: Any, simplified: Any, name: str, shells: int, lows: np.ndarr
         region = manifold3d.Manifold.batch_boolean(boxes, manifold3d.OpType.Add)
         patched = _tidied(Mesh.from_manifold(manifold3d.Manifold.batch_boolean([simplified - region, full ^ region],
                                                                                manifold3d.OpType.Add), name), shells)
-        failed = [c.name for c in validate(patched, self_intersections=False).failed]  # the seams: closed, no specks or slivers
-        failed += ["shells"] if shell_labels(patched)[0] != shells else []
+        val = validate(patched, self_intersections=False)  # the seams: closed, no specks or slivers
+        failed = [c.name for c in val.failed] + (["shells"] if val.metrics["shells"] != shells else [])
         if not failed and cleared(patched):
             return patched, margin, []
     return None, None, failed
@@ -205,8 +206,7 @@ def _tidied(mesh: Mesh, shells: int) -> Mesh:
     v, f = mesh.vertices.copy(), mesh.faces
     tiny = DEGENERATE_AREA * mesh.diagonal**2
     for _ in range(SLIVER_ROUNDS):
-        tri = v[f]
-        sliver = np.flatnonzero(~(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2 > tiny))
+        sliver = np.flatnonzero(~(face_areas(v, f) > tiny))
         if not len(sliver):
             break
         into = np.arange(len(v))
