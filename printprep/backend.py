@@ -22,10 +22,12 @@ from typing import Any
 import numpy as np
 
 from printprep.errors import BackendError, InputError
-from printprep.mesh import Mesh
+from printprep.mesh import Mesh, drop_unreferenced
 
 __all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "offset_band", "one_sided_distance", "points_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
 
+SPLIT_DISTANCE = 100_000  # faces: a sampled mesh this large is measured in two halves at once (one_sided_distance)
+WORKERS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
 
@@ -226,24 +228,17 @@ def offset_band(mesh: Mesh, *, distance: float, cell: float) -> Mesh:
     return Mesh(v, f, mesh.name)
 
 
-def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, far: float | None, near: float | None) -> dict[str, Any]:
+def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, samples: bool) -> dict[str, Any]:
     import pymeshlab
 
     ms = Mesh(v, f).to_meshset()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
     # every vertex of the sampled mesh, and as many points again on its faces, to their nearest point on the target
     r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=True,
-                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50), savesample=far is not None)
+                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50), savesample=samples)
     out: dict[str, Any] = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
-    if far is None:
-        return {**out, "far": np.zeros((0, 3))}
-    closest, distances, samples = ms.mesh(2).vertex_matrix(), ms.mesh(2).vertex_scalar_array(), ms.mesh(3).vertex_matrix()  # PyMeshLab adds the closest points, then the samples
-    out["far"] = samples[distances > far]
-    if near is not None and len(out["far"]):
-        from scipy.spatial import cKDTree
-
-        close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
-        out.update(near=samples[close], rest_max=float(distances[~close].max(initial=0.0)), rest_sum=float(distances[~close].sum()))
+    if samples:  # PyMeshLab adds the closest points, then the samples
+        out.update(closest=ms.mesh(2).vertex_matrix(), distances=ms.mesh(2).vertex_scalar_array(), samples=ms.mesh(3).vertex_matrix())
     return out
 
 
@@ -253,10 +248,40 @@ def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None,
     points of ``sampled`` farther than ``far`` from ``target`` (none when ``far`` is None). With ``near`` too, and
     far points found: "near", the samples whose nearest point on ``target`` lies within ``near`` of a far point,
     and the largest distance and the sum of the distances of the others ("rest_max", "rest_sum"), so that a
-    target changed only there can be measured again at those samples (``points_distance``). One child process."""
+    target changed only there can be measured again at those samples (``points_distance``).
+
+    PyMeshLab measures on one core: a large ``sampled`` is measured in two halves (either side of the middle of its
+    longest side, each half's vertices and twice as many points on its faces), each in its own child process at
+    the same time."""
     _guard(sampled, "deviation")
     _guard(target, "deviation")
-    return isolated("deviation", _hausdorff, sampled.vertices, sampled.faces, target.vertices, target.faces, far, near)  # type: ignore[no-any-return]
+    parts = [sampled] if len(sampled.faces) < SPLIT_DISTANCE or WORKERS < 2 else _halves(sampled)
+    pending = [Pending("deviation", _hausdorff, p.vertices, p.faces, target.vertices, target.faces, far is not None) for p in parts]
+    try:
+        halves = [p.result() for p in pending]
+    finally:
+        for p in pending:
+            p.cancel()
+    n = sum(h["n_samples"] for h in halves)
+    out: dict[str, Any] = {"max": max(h["max"] for h in halves), "mean": sum(h["mean"] * h["n_samples"] for h in halves) / n,
+                           "RMS": float(np.sqrt(sum(h["RMS"] ** 2 * h["n_samples"] for h in halves) / n)), "n_samples": n}
+    if far is None:
+        return {**out, "far": np.zeros((0, 3))}
+    samples, closest, distances = (np.concatenate([h[key] for h in halves]) for key in ("samples", "closest", "distances"))
+    out["far"] = samples[distances > far]
+    if near is not None and len(out["far"]):
+        from scipy.spatial import cKDTree
+
+        close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
+        out.update(near=samples[close], rest_max=float(distances[~close].max(initial=0.0)), rest_sum=float(distances[~close].sum()))
+    return out
+
+
+def _halves(mesh: Mesh) -> list[Mesh]:
+    """``mesh``'s faces in two halves across the middle of its longest side (each half's vertices only)."""
+    centres = mesh.vertices[:, int(np.argmax(np.ptp(mesh.vertices, axis=0)))][mesh.faces].sum(axis=1)
+    order = np.argpartition(centres, len(centres) // 2)
+    return [drop_unreferenced(Mesh(mesh.vertices, mesh.faces[half])) for half in (order[: len(order) // 2], order[len(order) // 2 :])]
 
 
 def _points_distance(points: np.ndarray, tv: np.ndarray, tf: np.ndarray) -> dict[str, float]:

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pymeshlab
     import trimesh
 
-__all__ = ["Mesh", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
+__all__ = ["Mesh", "drop_unreferenced", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
 
 
 @dataclass
@@ -128,6 +128,14 @@ class Mesh:
     def from_meshset(cls, ms: Any, name: str = "part") -> Mesh:
         m = ms.current_mesh()
         return cls(m.vertex_matrix(), m.face_matrix(), name)
+
+
+def drop_unreferenced(mesh: Mesh) -> Mesh:
+    """``mesh`` without the vertices no face uses (the faces renumbered)."""
+    used = np.zeros(len(mesh.vertices), bool)
+    used[mesh.faces.ravel()] = True
+    renumbered = np.cumsum(used) - 1  # (a pass over the faces: np.unique's sort took 0.3 s for 1.6M faces)
+    return Mesh(mesh.vertices[used], renumbered[mesh.faces], mesh.name, list(mesh.warnings))
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

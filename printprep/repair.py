@@ -30,10 +30,10 @@ import numpy as np
 
 from printprep import backend
 from printprep.errors import BackendError, InputError, NotPrintable
-from printprep.mesh import Mesh, face_areas
+from printprep.mesh import Mesh, drop_unreferenced, face_areas
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
-__all__ = ["RepairStep", "RepairReport", "repair", "orient_outward", "drop_unreferenced"]
+__all__ = ["RepairStep", "RepairReport", "repair", "orient_outward"]
 
 MERGE_TOLERANCE = 1e-6  # x bounding-box diagonal
 MAX_HOLE_EDGES = 1000
@@ -85,11 +85,6 @@ def _summary(mesh: Mesh, val: Validation) -> dict[str, Any]:
         "volume_mm3": float(val.metrics["volume_mm3"]),
         "printable": val.printable,
     }
-
-
-def drop_unreferenced(mesh: Mesh) -> Mesh:
-    used, inverse = np.unique(mesh.faces.ravel(), return_inverse=True)
-    return Mesh(mesh.vertices[used], inverse.reshape(-1, 3), mesh.name, list(mesh.warnings))
 
 
 def orient_outward(mesh: Mesh) -> tuple[Mesh, int]:

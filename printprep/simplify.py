@@ -39,13 +39,12 @@ import numpy as np
 
 from printprep.backend import checks, one_sided_distance, points_distance
 from printprep.errors import InputError
-from printprep.mesh import Mesh, face_areas
-from printprep.repair import drop_unreferenced
+from printprep.mesh import Mesh, drop_unreferenced, face_areas
 from printprep.validate import DEGENERATE_AREA, shell_labels, shell_volumes, validate
 
 __all__ = ["simplify", "printer_tolerance", "patch_note", "SAFETY", "DEFAULT_ABOVE"]
 
-SAFETY = 0.5  # manifold3d is asked for this share of the tolerance (noisy Spot and torus 270k: at 1.0, 0.0263 and 0.0226 mm for 0.02)
+SAFETY = 1.0  # manifold3d is asked for this share of the tolerance (where it moves farther, the full surface is put back)
 PRINTER_SHARE = 0.1  # the default tolerance: this share of the smaller of the layer height and the nozzle
 DEFAULT_ABOVE = 50_000  # ``run``'s default leaves a part of no more faces than this as it is
 GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has few enough faces
