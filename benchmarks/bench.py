@@ -63,10 +63,11 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
+def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = True) -> dict:
     """printprep's whole job on one input, as `printprep run` does it (runs in a child process):
     load, MCA with the Delaunay ``engine``, validation (PyMeshLab's checks in their child while
-    the report's analyses run here), repair where needed, binary STL + JSON sidecar, the report."""
+    the report's analyses run here), repair where needed, simplification (unless not ``simplify``), binary STL +
+    JSON sidecar, the report."""
     import os
 
     os.environ["PRINTPREP_DELAUNAY"] = engine
@@ -80,7 +81,7 @@ def one_run(path: str, pictures: bool, engine: str = "qhull") -> dict:
     out = RESULTS / "run"
     out.mkdir(parents=True, exist_ok=True)
     job = Job(input=Path(path), profile=load_profile("generic-fff"), out_dir=out, scale_to_fit=True, pictures=pictures,
-              formats=("stl-binary",))
+              formats=("stl-binary",), simplify=simplify)
     s = time.perf_counter()
     result = run_job(job)
     wall = time.perf_counter() - s
@@ -160,11 +161,13 @@ def main() -> None:
     ap.add_argument("--shapes", nargs="*", default=["spot"], choices=["spot", "torus"], help="sampled shapes")
     ap.add_argument("--noise", type=float, nargs="*", default=[0.0], help="Gaussian noise, shares of the diagonal")
     ap.add_argument("--run-pictures", action="store_true", help="time `run` with the report's pictures, as a user runs it")
+    ap.add_argument("--engines", nargs="*", default=["qhull", "tetgen"], choices=["qhull", "tetgen"], help="Delaunay programs (TetGen when MeshPy is installed)")
+    ap.add_argument("--every-face", action="store_true", help="also time `run --no-simplify`, before each default run")
     ap.add_argument("--child", nargs="+")
     args = ap.parse_args()
     if args.child:
         kind, *rest = args.child
-        fn = {"run": lambda p, pic, engine: one_run(p, pic == "1", engine), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
+        fn = {"run": lambda p, pic, engine, simp="1": one_run(p, pic == "1", engine, simp == "1"), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
               "pictures": lambda n: one_pictures(int(n))}[kind]
         print(json.dumps(fn(*rest)))
         return
@@ -187,15 +190,19 @@ def main() -> None:
     try:
         import meshpy.tet  # noqa: F401
 
-        engines = ["qhull", "tetgen"]
+        engines = list(args.engines)
     except ImportError:
-        engines = ["qhull"]
+        engines = [e for e in args.engines if e == "qhull"]
     rows = []
     for label, path in inputs:
         print(f"... {label}", file=sys.stderr)
         q = child("qhull", str(path))
-        runs = {engine: child("run", str(path), "1" if args.run_pictures else "0", engine) for engine in engines}
-        row = {"input": label, "qhull": q, "run": runs["qhull"], "runs": runs}
+        runs = {}
+        for engine in engines:  # --every-face: the run without simplification, then the default, side by side
+            if args.every_face:
+                runs[f"{engine}, --no-simplify"] = child("run", str(path), "1" if args.run_pictures else "0", engine, "0")
+            runs[engine] = child("run", str(path), "1" if args.run_pictures else "0", engine)
+        row = {"input": label, "qhull": q, "run": runs.get("qhull"), "runs": runs}
         if has_o3d:
             row["open3d"] = child("open3d", str(path), "5")
         rows.append(row)
@@ -210,12 +217,14 @@ def main() -> None:
 def table(doc: dict) -> str:
     stages = ["load", "smooth", "delaunay", "radii", "alpha", "manifold", "boundary", "fidelity", "simplify", "validation", "repair", "export",
               "report", "total"]
-    lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | faces written | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) |",
-             "|---|---|---|" + "---|" * len(stages) + "---|---|---|---|"]
+    lines = ["| input, Delaunay by | points | bare Qhull s | " + " | ".join(stages) + " | faces written | run / Qhull | after-Delaunay / Delaunay | peak RSS MB (Qhull / run) | total / --no-simplify's |",
+             "|---|---|---|" + "---|" * len(stages) + "---|---|---|---|---|"]
     for row in doc["rows"]:
         q = row["qhull"]
-        for engine, r in row.get("runs", {"qhull": row["run"]}).items():
+        runs = row.get("runs", {"qhull": row["run"]})
+        for engine, r in runs.items():
             label = f"{row['input']}, {engine}"
+            every = runs.get(f"{engine}, --no-simplify", {}).get("stages_s")
             if "error" in r or "error" in q:
                 lines.append(f"| {label} | error: {r.get('error') or q.get('error')} |")
                 continue
@@ -223,7 +232,8 @@ def table(doc: dict) -> str:
             after = st["radii"] + st["alpha"] + st["manifold"] + st["boundary"] + st.get("fidelity", 0.0)
             lines.append(
                 f"| {label} | {r['points']:,} | {q['delaunay_s']:.2f} | " + " | ".join(f"{st.get(s, 0.0):.2f}" for s in stages)
-                + f" | {r['faces']:,} | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} |"
+                + f" | {r['faces']:,} | {st['total'] / q['delaunay_s']:.2f} | {after / st['delaunay']:.2f} | {q['peak_rss_mb']:.0f} / {r['peak_rss_mb']:.0f} | "
+                + (f"{st['total'] / every['total']:.2f} |" if every else " |")
             )
     counted = [(f"{row['input']}, {e}", r["counts"]) for row in doc["rows"] for e, r in row.get("runs", {}).items() if r.get("counts")]
     if counted:

@@ -12,7 +12,7 @@ torus (270k points, smoothed) came out with 89-184 self-intersecting faces at ev
 0.02 mm), PyMeshLab's quadric edge collapse with topology and normals preserved with 4-73 (and 4.5 times
 slower), and removing the crossing faces and filling the holes moved the surface by up to 0.2 mm and once
 left it open. So the simplified mesh is checked for self-intersections (PyMeshLab, in a child), and where it
-crosses itself the full-resolution surface is put back: boxes round the crossing faces (PATCH_MARGINS x their
+crosses itself the full-resolution surface is put back: boxes round the crossing faces (CROSSING_MARGINS x their
 median edge length wider) are cut out of the simplified solid and filled with the full solid's part inside
 them, both by manifold3d's booleans, so the seams are exact and the result a closed 2-manifold. What the
 booleans leave at the boxes' walls (inside-out specks, faces a thousandth of a millimetre wide) is tidied
@@ -48,7 +48,8 @@ SAFETY = 1.0  # manifold3d is asked for this share of the tolerance (where it mo
 PRINTER_SHARE = 0.1  # the default tolerance: this share of the smaller of the layer height and the nozzle
 DEFAULT_ABOVE = 50_000  # ``run``'s default leaves a part of no more faces than this as it is
 GROW = 1.6  # --max-faces: the tolerance grows by this factor until the mesh has few enough faces
-PATCH_MARGINS = (2.0, 4.0, 8.0)  # x the crossing faces' median edge: the full surface put back round them, narrowest first
+CROSSING_MARGINS = (0.25, 1.0, 4.0, 8.0)  # x the crossing faces' median edge: the full surface put back round them, narrowest first
+FAR_MARGINS = (2.0, 4.0, 8.0)  # x the full surface's median edge: put back round its points farther than the tolerance
 SPECK = 1e-6  # a shell the patch adds, holding less than this share of the part's volume, is dropped
 SLIVER_ROUNDS = 4  # rounds of collapsing the patch's degenerate faces
 NEAR = 4.0  # x the widest margin: a box round a far point lies within this of it (a cell and a margin each side: 2 sqrt 3 < 4)
@@ -121,7 +122,8 @@ def _uncrossed(full: Any, simplified: Any, out: Mesh, crossing: np.ndarray, shel
     """``out`` (``simplified`` as a mesh) with the full surface put back round its ``crossing`` faces until none crosses."""
     corners = out.vertices[out.faces[crossing]]
     unit = float(np.median(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)))
-    return _put_back(full, simplified, out.name, shells, corners.min(axis=1), corners.max(axis=1), unit, lambda m: not _crossing(m).any())
+    return _put_back(full, simplified, out.name, shells, corners.min(axis=1), corners.max(axis=1), unit, CROSSING_MARGINS,
+                     lambda m: not _crossing(m).any())
 
 
 def _within(mesh: Mesh, full: Any, out: Mesh, shells: int, tolerance: float | None) -> tuple[Mesh, dict[str, Any], dict[str, Any]]:
@@ -130,7 +132,7 @@ def _within(mesh: Mesh, full: Any, out: Mesh, shells: int, tolerance: float | No
     bound), with the full surface put back round them and measured again at the samples whose nearest point
     may have changed; ``out`` as it is when that does not bring it within."""
     unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
-    reach = NEAR * PATCH_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
+    reach = NEAR * FAR_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
     moved = one_sided_distance(mesh, out, far=tolerance, near=reach)
     far = moved["far"]
     if tolerance is None or not len(far):
@@ -143,7 +145,7 @@ def _within(mesh: Mesh, full: Any, out: Mesh, shells: int, tolerance: float | No
                          "mean": (moved["rest_sum"] + again["mean"] * len(moved["near"])) / moved["n_samples"]})
         return bool(measured[-1]["max"] <= tolerance and not _crossing(m).any())
 
-    back, margin, _ = _put_back(full, out.to_manifold()[0], out.name, shells, far, None, unit, cleared)
+    back, margin, _ = _put_back(full, out.to_manifold()[0], out.name, shells, far, None, unit, FAR_MARGINS, cleared)
     return (back, measured[-1], {"far_points": len(far), "far_margin": margin}) if back is not None else (out, moved, {})
 
 
@@ -161,16 +163,16 @@ def patch_note(info: dict[str, Any]) -> str:
 
 
 def _put_back(full: Any, simplified: Any, name: str, shells: int, lows: np.ndarray, highs: np.ndarray | None, unit: float,
-              cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
+              margins: tuple[float, ...], cleared: Any) -> tuple[Mesh | None, float | None, list[str]]:
     """The ``simplified`` solid with the boxes ``lows``-``highs`` ((k, 3) each; ``highs`` None: ``lows`` are points,
-    one box per cell of the margin's size they fall in), PATCH_MARGINS x ``unit`` wider on every side (narrowest
+    one box per cell of the margin's size they fall in), ``margins`` x ``unit`` wider on every side (narrowest
     first), cut out and filled with the full-resolution solid ``full`` inside them (manifold3d's booleans), the
     seams tidied, until the result validates, has the part's ``shells`` and ``cleared(result)``: (the mesh, the
     margin, []), or (None, None, the checks the last one failed)."""
     import manifold3d
 
     failed: list[str] = []
-    for margin in PATCH_MARGINS:
+    for margin in margins:
         pad = margin * unit
         if highs is None:
             cells = np.unique(np.floor(lows / pad), axis=0)

@@ -142,7 +142,7 @@ def test_where_the_simplified_surface_crosses_itself_the_full_surface_is_put_bac
     out, info = simplify(mesh, tolerance=0.02)
     assert info["done"] and calls == [0, 0]  # checked again after the patch, and nothing crosses
     patch = info["patched"]
-    assert patch["margin"] == mod.PATCH_MARGINS[0] and patch["crossing_faces"] > 0
+    assert patch["margin"] == mod.CROSSING_MARGINS[0] and patch["crossing_faces"] > 0
     assert patch["faces_simplified"] < info["faces_after"] < len(mesh.faces)
     assert validate(out).printable
     # near the pole the full-resolution vertices are back; away from it the surface is the simplified one
@@ -167,7 +167,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     out, info = simplify(mesh, tolerance=0.02)
     assert info["done"] and info["within_tolerance"] and info["deviation_max"] <= 0.02
     patch = info["patched"]
-    assert patch["far_points"] > 0 and patch["far_margin"] in mod.PATCH_MARGINS and "crossing_faces" not in patch
+    assert patch["far_points"] > 0 and patch["far_margin"] in mod.FAR_MARGINS and "crossing_faces" not in patch
     assert len(unpatched.faces) == patch["faces_simplified"] < info["faces_after"] < 0.8 * len(mesh.faces)
     assert validate(out).printable
     again = mod.one_sided_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
