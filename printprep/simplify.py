@@ -2,29 +2,37 @@
 
 manifold3d's ``simplify`` collapses edges only where the solid stays a closed 2-manifold, so the result
 needs no repair. Its tolerance is not a bound (a noisy 270k Spot, 100 mm, simplified at 0.04 mm moved by
-up to 0.086 mm), so it is asked for SAFETY x the tolerance and the deviation is measured afterwards:
-PyMeshLab's one-sided Hausdorff distance from the full-resolution surface (every vertex, and twice as many
-points on its faces) to the simplified one, exact point-to-triangle, 2 s at 450k faces. The result says
-whether it stayed within the tolerance; the report states the measured largest deviation either way.
+up to 0.086 mm), so the deviation is measured afterwards: PyMeshLab's one-sided Hausdorff distance from the
+full-resolution surface (every vertex, and twice as many points on its faces) to the simplified one, exact
+point-to-triangle, in two halves at once (``backend.one_sided_distance``). Where the full surface lies farther
+than the tolerance it is put back (below), so manifold3d is asked for the tolerance itself (SAFETY 1). Asked
+for half of it, with the wider crossing margins below, 1.5-2.5 times the faces were written for the same bound
+(smoothed 270k samples of Spot, the cube, a torus and the Stanford bunny with 0.02% and 0.05% noise, 0.02 mm at
+100 mm: 49k-214k faces written against 124k-347k, all within the tolerance, all printable;
+``benchmarks/smoothing.py``).
 
 manifold3d's collapses keep the mesh a closed 2-manifold but can fold a face through its neighbours: a noisy
 torus (270k points, smoothed) came out with 89-184 self-intersecting faces at every tolerance tried (0.0025 to
 0.02 mm), PyMeshLab's quadric edge collapse with topology and normals preserved with 4-73 (and 4.5 times
-slower), and removing the crossing faces and filling the holes moved the surface by up to 0.2 mm and once
-left it open. So the simplified mesh is checked for self-intersections (PyMeshLab, in a child), and where it
-crosses itself the full-resolution surface is put back: boxes round the crossing faces (CROSSING_MARGINS x their
-median edge length wider) are cut out of the simplified solid and filled with the full solid's part inside
-them, both by manifold3d's booleans, so the seams are exact and the result a closed 2-manifold. What the
-booleans leave at the boxes' walls (inside-out specks, faces a thousandth of a millimetre wide) is tidied
-and the result validated and checked again (the noisy torus: 192 crossing faces, 172,632 faces simplified,
-197,674 patched, printable, none crossing, about 1.4 s for the patch and its checks). When it still crosses itself
-at the widest margin, every face is kept and the report says why: the files stay printable by construction.
-Then the deviation is measured; where sample points of the full surface lie farther than the tolerance from
-the simplified one (manifold3d's tolerance is not a bound: smoothed 270k clouds with 0.05% noise moved by
-1.2-11.6 x the tolerance in a few places), the full surface is put back the same way round them, and
-measured again at the samples whose nearest point lay within NEAR x the widest margin of them (elsewhere the
-surface is unchanged, so their distances stand: the figure stated is the full measurement's, bounded from
-above). A part whose put-back seams would cost more faces than simplifying saved keeps every face.
+slower); fast-simplification (Fast Quadric Mesh Simplification) is four times faster than manifold3d but on the
+noisy 1M Spot left non-manifold edges, duplicate faces and 1,400-3,700 crossing faces; removing the crossing
+faces and filling the holes moved the surface by up to 0.2 mm and once left it open. So the simplified mesh is
+checked for self-intersections (PyMeshLab, in a child), and where it crosses itself the full-resolution surface
+is put back: boxes round the crossing faces (CROSSING_MARGINS x their median edge length wider, narrowest
+first) are cut out of the simplified solid and filled with the full solid's part inside them, both by
+manifold3d's booleans, so the seams are exact and the result a closed 2-manifold. The crossing lies inside the
+crossing faces' bounding boxes, so a narrow margin suffices and costs the fewest full-resolution faces (the
+noisy 1M torus: 308 crossing faces, 259,630 faces simplified, 274,512 with a quarter-edge margin against
+361,772 with the 4-edge margin that was the narrowest to pass of 2, 4, 8). What the booleans leave at the
+boxes' walls (inside-out specks, faces a thousandth of a millimetre wide) is tidied and the result validated
+and checked again. When it still crosses itself at the widest margin, every face is kept and the report says
+why: the files stay printable by construction. Then the deviation is measured; where sample points of the full
+surface lie farther than the tolerance from the simplified one, the full surface is put back the same way round
+them (FAR_MARGINS x the full surface's median edge: a far point marks where the surface is far, not its whole
+extent, so these start wider), and measured again at the samples whose nearest point lay within NEAR x the
+widest margin of them (elsewhere the surface is unchanged, so their distances stand: the figure stated is the
+full measurement's, bounded from above). A part whose put-back seams would cost more faces than simplifying
+saved keeps every face.
 
 ``run`` simplifies by default to ``printer_tolerance``: a tenth of the finest thing the printer draws
 (the smaller of its layer height and its nozzle), 0.02 mm for 0.2 mm layers; a slicer's own G-code

@@ -114,3 +114,12 @@ def test_a_cancelled_child_is_stopped() -> None:
     pending.cancel()
     assert time.perf_counter() - start < 5
     assert not pending._proc.is_alive() and pending._proc.exitcode == -signal.SIGKILL
+
+
+def test_unreferenced_vertices_are_dropped_in_order() -> None:
+    from printprep.mesh import Mesh, drop_unreferenced
+
+    v = np.arange(18, dtype=float).reshape(6, 3)  # vertices 1 and 4 are used by no face
+    out = drop_unreferenced(Mesh(v, np.array([[5, 2, 3], [0, 3, 5]]), "t"))
+    assert out.vertices.tolist() == v[[0, 2, 3, 5]].tolist() and out.faces.tolist() == [[3, 1, 2], [0, 2, 3]]
+    assert np.array_equal(out.vertices[out.faces], v[np.array([[5, 2, 3], [0, 3, 5]])])

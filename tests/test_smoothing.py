@@ -178,6 +178,31 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     assert same is mesh and not info["done"] and "no fewer faces" in info["why"]
 
 
+def test_the_deviation_measured_in_two_halves_at_once_is_the_one_measurement(monkeypatch) -> None:
+    """A large sampled mesh is measured in two children (either side of its middle): the same largest and mean
+    distance as one child, the same vertices found farther than the tolerance, and the samples near them."""
+    import printprep.backend as backend
+
+    sphere = _fine_sphere()
+    rough = Mesh(sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1))), sphere.faces)
+    target = Mesh.from_manifold(rough.to_manifold()[0].simplify(0.04))
+    measured = {}
+    for split in (10**9, 1000):
+        monkeypatch.setattr(backend, "SPLIT_DISTANCE", split)
+        measured[split] = backend.one_sided_distance(rough, target, far=0.02, near=0.5)
+    one, two = measured[10**9], measured[1000]
+    assert one["max"] == pytest.approx(two["max"], rel=0.05) and one["mean"] == pytest.approx(two["mean"], rel=0.02)
+    assert two["n_samples"] == pytest.approx(one["n_samples"], rel=0.05) and two["RMS"] == pytest.approx(one["RMS"], rel=0.02)
+
+    def far_vertices(found: dict) -> set:  # every vertex is a sample in both; the points on faces are random
+        return {tuple(p) for p in found["far"]} & {tuple(p) for p in rough.vertices}
+
+    assert far_vertices(one) == far_vertices(two) and len(far_vertices(one)) > 0
+    assert len(two["near"]) >= len(two["far"]) and two["rest_max"] <= two["max"]
+    halves = backend._halves(rough)
+    assert sum(len(h.faces) for h in halves) == len(rough.faces) and all(len(h.vertices) < 0.6 * len(rough.vertices) for h in halves)
+
+
 def test_a_patch_s_seams_are_tidied() -> None:
     """What manifold3d's booleans leave at the boxes' walls: a degenerate face is collapsed, an inside-out speck
     and a crumb outside dropped, and the mesh becomes the printable one-shell part it was."""
