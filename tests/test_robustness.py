@@ -154,23 +154,32 @@ def test_sigterm_during_meshing_exits_promptly(tmp_path) -> None:
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["big.npy"]
 
 
+# An interrupt can also land in the writer's own loop, outside its ``try`` (on the loop's jump back): that
+# one is not a write's, and the loop is entered again instead of the writer ending with a traceback.
 WRITER = """
 import signal, sys
 from pathlib import Path
 from printprep.io.atomic import _interrupt, atomic_output
 folder, stop = Path(sys.argv[1]), Path(sys.argv[2])
 signal.signal(signal.SIGINT, _interrupt)
-interrupted = 0
+interrupted = [0]
+def writes():
+    while True:
+        try:
+            if stop.exists():
+                return
+            with atomic_output(folder / "part.stl") as tmp:
+                tmp.write_bytes(b"x" * 200_000)
+        except KeyboardInterrupt:
+            interrupted[0] += 1
 print("ready", flush=True)
 while True:
     try:
-        if stop.exists():
-            break
-        with atomic_output(folder / "part.stl") as tmp:
-            tmp.write_bytes(b"x" * 200_000)
-    except KeyboardInterrupt:
-        interrupted += 1
-print(interrupted)
+        writes()
+        break
+    except KeyboardInterrupt:  # in the loop's own code, not in a write
+        pass
+print(interrupted[0])
 """
 
 
