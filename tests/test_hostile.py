@@ -96,6 +96,19 @@ def _run(*args: str) -> tuple[subprocess.CompletedProcess, float, float]:
 
 
 @pytest.fixture(scope="module")
+def baseline_s() -> float:
+    """How long `printprep info` on the bundled kitten takes here (the interpreter's start and the imports, and
+    reading 5,210 points): the best of two runs. A refusal is measured against it, not against a fixed time,
+    so that a slower machine does not fail it and a faster one does not hide a slow refusal."""
+    times = []
+    for _ in range(2):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "printprep", "info", str(EXAMPLE)], capture_output=True, text=True, check=True, timeout=120)
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+@pytest.fixture(scope="module")
 def baseline_mb() -> float:
     """The peak RSS of `printprep info` on the bundled kitten: the interpreter and its libraries."""
     done = subprocess.run([sys.executable, "-c", "import resource, runpy, sys; sys.argv = ['printprep', 'info', sys.argv[1]];\n"
@@ -105,7 +118,7 @@ def baseline_mb() -> float:
 
 
 @pytest.mark.parametrize("name", sorted(LIARS))
-def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb: float) -> None:
+def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb: float, baseline_s: float) -> None:
     path = tmp_path / name
     LIARS[name](path)
     command = "validate" if name.endswith((".stl", ".obj", ".3mf")) else "info"
@@ -120,7 +133,7 @@ def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb:
     message = lines[:-1]
     assert code == "4", done.stderr
     assert len(message) == 1 and message[0].startswith("error:"), message
-    assert seconds < 2.0, seconds  # (the interpreter's start and imports included)
+    assert seconds < baseline_s + 1.0, (seconds, baseline_s)  # at most a second more than starting and reading a small cloud
     assert peak_mb - baseline_mb < 300, (peak_mb, baseline_mb)
 
 
