@@ -52,6 +52,26 @@ def test_smoothing_keeps_the_edges_of_a_box() -> None:
     assert kept < raw
 
 
+def test_smoothing_keeps_a_thin_wall(monkeypatch) -> None:
+    """A plate 0.8 mm thick: the far side lies within the wide fit's neighbours. Points whose wide fit spreads
+    far more than their nearest neighbours' take the near fit, so the two sides are not pulled together."""
+    import printprep.mca.smoothing as mod
+
+    plate = trimesh.creation.box((30.0, 20.0, 0.8))
+    pts, _ = trimesh.sample.sample_surface(plate, 25_000, seed=3)  # 0.23 mm apart: the 48 nearest reach 0.8 mm
+    sigma = 0.0002 * plate.scale
+    pts = pts + np.random.default_rng(4).normal(scale=sigma, size=pts.shape)
+    sample = np.random.default_rng(5).choice(len(pts), 3000, replace=False)
+
+    def off(points: np.ndarray) -> float:
+        return float(np.abs(trimesh.proximity.signed_distance(plate, points[sample])).mean() / sigma)
+
+    kept = off(mod.smooth_points(pts)[0])
+    monkeypatch.setattr(mod, "SMOOTH_SPREAD", np.inf)  # every point takes the wide fit
+    pulled = off(mod.smooth_points(pts)[0])
+    assert kept < 0.8 * off(pts) and pulled > 3 * kept, (kept, pulled, off(pts))
+
+
 def test_auto_smoothing_reads_the_noise() -> None:
     clean = _sphere(25_000)
     noisy = _sphere(25_000, noise=0.05)

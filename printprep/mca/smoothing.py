@@ -5,7 +5,14 @@ jet smoothing (Cazals and Pouget 2003; CGAL's ``jet_smooth_point_set``) made edg
 is projected onto the quadric height field that best fits its SMOOTH_NEIGHBOURS nearest points in the
 frame of its tangent plane, and a neighbour counts in the fit by how close its normal is to the point's
 (weight exp(-((1 - |cos|) / (1 - cos SMOOTH_ANGLE))^2), the normals first filtered the same way), so
-the faces on the far side of an edge or of an engraved letter's wall do not round it off. Measured
+the faces on the far side of an edge or of an engraved letter's wall do not round it off. A wall thinner
+than the neighbours' reach has its other side among them, facing the opposite way, which the weight (by
+|cos|, the normals being unoriented) does not tell apart: where the fit to all neighbours spreads over
+SMOOTH_SPREAD times the fit to the NORMAL_NEIGHBOURS nearest, the point takes the nearer fit (a 60 x 40 x
+0.8 mm plate, 100k points, 0.02% noise: the two sides pulled together to 10.6 sigma from the truth, the
+volume -5.7%, before; 0.38 sigma and -1.7% with it, the rims still rounded; Spot, the cube and a torus
+within 0.01 sigma of where they were; the bunny's points 0.457 -> 0.452 sigma, its mesh 1.35 -> 1.41, a
+figure its truth's open base dominates). Measured
 against the truth on noisy samples of other shapes (benchmarks/smoothing.py): an unweighted fit left
 the 20 mm cube's points at 0.60 sigma from its surface at 100k points; the weighted one at 0.36.
 
@@ -31,6 +38,7 @@ from printprep.mca.tuning import (
     SMOOTH_CLAMP,
     SMOOTH_MIN_POINTS,
     SMOOTH_NEIGHBOURS,
+    SMOOTH_SPREAD,
 )
 
 __all__ = ["smooth_points", "measured_noise", "smoothed"]
@@ -106,6 +114,11 @@ def smooth_points(
     def fit(b: slice) -> None:
         w, _ = _weights(filtered[near[b]], filtered[b], angle)
         shift[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w)
+        if kn < k:  # where the wide fit spreads far more than the nearest points' (a sheet's other side within reach), the nearest
+            small, small_spread = _fit(p[b], p[near[b, :kn]], filtered[b], w[:, :kn])
+            wide = spread[b] > SMOOTH_SPREAD * small_spread
+            shift[b] = np.where(wide, small, shift[b])
+            spread[b] = np.where(wide, small_spread, spread[b])
 
     blocks = [slice(i, i + CHUNK) for i in range(0, n, CHUNK)]
     with ThreadPoolExecutor(2) as pool:
