@@ -8,7 +8,7 @@ point-to-triangle, in two halves at once (``backend.one_sided_distance``). Where
 than the tolerance it is put back (below), so manifold3d is asked for the tolerance itself (SAFETY 1). Asked
 for half of it, with the wider crossing margins below, 1.5-2.5 times the faces were written for the same bound
 (smoothed 270k samples of Spot, the cube, a torus and the Stanford bunny with 0.02% and 0.05% noise, 0.02 mm at
-100 mm: 49k-214k faces written against 124k-347k, all within the tolerance, all printable;
+100 mm: 51k-225k faces written against 124k-347k, all within the tolerance, all printable;
 ``benchmarks/smoothing.py``).
 
 manifold3d's collapses keep the mesh a closed 2-manifold but can fold a face through its neighbours: a noisy
