@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from printprep.backend import WORKERS
 from printprep.errors import BackendError, InputError
 from printprep.mca.tuning import NORMAL_NEIGHBOURS, PERTURBATION
 
@@ -289,7 +290,6 @@ def _rows(array: Any, width: int) -> np.ndarray:
 
 
 CHUNK = 1 << 15  # rows per block of the per-simplex formulas: their temporaries stay in cache (5x faster)
-WORKERS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _by_chunks(fn: Callable[..., Any], rows: np.ndarray, *args: Any) -> Any:
