@@ -174,7 +174,8 @@ def analyse(
             if carving:
                 dual.prepare_escape(*compared_alphas(rule_of(alpha), tri.spacing))
 
-        (spec, gap, sides), _ = beside(functools.partial(_measures, tri, carving), escape)
+        measured, _ = beside(functools.partial(_measures, tri, carving), escape)
+        spec, gap, sides = measured
     return Analysis(points, planar, axes, tri, dual, spec, tri.spacing, timings, gap, sides)
 
 
@@ -378,7 +379,8 @@ def _solid(
             )
         return out, count, boundary_facets(tri, out)  # the surface, for when no region is dropped (the usual case)
 
-    regions, (mask, count, surface) = beside(functools.partial(solid_components, dual, mask), uncovered)
+    regions, covered = beside(functools.partial(solid_components, dual, mask), uncovered)
+    mask, count, surface = covered
     min_region = float(tri.size[mask].sum()) * REGION_SHARE if region_threshold is None else region_threshold
     mask, dropped = drop_small_regions(dual, mask, tri.size, min_region, components=regions)
     stats.update(simplices_flipped=flipped, simplices_uncovered=count, regions_dropped=dropped)

@@ -26,7 +26,10 @@ def sample_gap(tri: Triangulation, tets: np.ndarray | None = None) -> np.ndarray
 def _centroid_distances(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(centroids (t, dim), squared distances from each centroid to its vertices (t, dim + 1))."""
     corners = [coords[simplices[:, k]] for k in range(simplices.shape[1])]
-    centroid = sum(corners) / len(corners)
+    centroid = corners[0].copy()
+    for c in corners[1:]:
+        centroid += c
+    centroid /= len(corners)
     return centroid, np.column_stack([np.einsum("ij,ij->i", c - centroid, c - centroid) for c in corners])
 
 
