@@ -204,6 +204,25 @@ def test_interrupts_at_any_moment_of_a_write_leave_no_temporary_file(tmp_path) -
     assert [p.name for p in folder.iterdir()] == ["part.stl"] and (folder / "part.stl").stat().st_size == 200_000
 
 
+def test_a_signal_between_the_handlers_installations_leaves_them_as_they_were(monkeypatch) -> None:
+    """A Ctrl-C landing after SIGINT's handler is in and before SIGTERM's is: the handlers in place before are
+    put back (they used to be recorded only once both were installed, so SIGINT's stayed replaced)."""
+    from printprep.io import atomic
+
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    real = signal.signal
+
+    def landing(sig, handler):  # noqa: ANN001, ANN202
+        if sig == signal.SIGTERM and handler is atomic._interrupt:
+            raise KeyboardInterrupt  # what _interrupt, just installed for SIGINT, raises when Ctrl-C lands here
+        return real(sig, handler)
+
+    monkeypatch.setattr(signal, "signal", landing)
+    with pytest.raises(KeyboardInterrupt), atomic.signals_interrupt():
+        pass
+    assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
 # -- property-based: readers never raise anything but InputError ------------------
 READERS = {".xyz": read_cloud, ".ply": read_cloud, ".pcd": read_cloud, ".stl": read_mesh, ".obj": read_mesh, ".off": read_mesh}
 SEEDS = {".xyz": CLOUDS / "cgal_oni.xyz", ".ply": MESHES / "trimesh_bunny_zipper_res2.ply", ".pcd": CLOUDS / "pcl_car6.pcd",
