@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/smoothing.py --sizes 100000 270000 --noise 0.0002 0.0005
     .venv/bin/python benchmarks/smoothing.py --shapes spot --sizes 1000000 --noise 0.0002
 
-Each shape (Spot and the 20 mm cube from tests/data, a torus, a plate 60 x 40 x 0.8 mm, and the Stanford
-bunny from ../shared/data when it is there) is sampled uniformly (seed 1) with Gaussian noise of sigma = NOISE x the bounding-box
+Each shape (Spot and the 20 mm cube from tests/data, a torus, a plate 60 x 40 x 0.8 mm, the Stanford
+bunny from ../shared/data when it is there; ``spot-smooth``, on request, is Spot's mesh Loop-subdivided twice, the
+smooth surface its facets stand for) is sampled uniformly (seed 1) with Gaussian noise of sigma = NOISE x the bounding-box
 diagonal, meshed by the MCA with the defaults as it is (`raw`) and after ``smooth_points`` (`smooth`), and
 scored against the true surface: area (output / truth), the mean distance from 20k samples of the output to
 the truth (in sigma), its p99 (% of the diagonal; the cube's bar: its noise-free p99 + 0.05%), volume error
@@ -34,6 +35,8 @@ def truth_mesh(shape: str):  # noqa: ANN201
         return trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
     if shape == "plate":  # a thin wall: at 100k points its far side lies within the smoothing's neighbours
         return trimesh.creation.box((60.0, 40.0, 0.8))
+    if shape == "spot-smooth":  # the smooth surface Spot's 5,856 facets stand for: Loop-subdivided twice (93,696 faces)
+        return truth_mesh("spot").subdivide_loop(iterations=2)
     path = {"spot": ROOT / "tests/data/meshes/c3d_spot.obj", "cube": ROOT / "tests/data/meshes/trimesh_20mm-xyz-cube.stl",
             "bunny": SHARED / "c3d_stanford-bunny.obj"}[shape]
     tm = read_mesh(path)[0].to_trimesh()
