@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pymeshlab
     import trimesh
 
-__all__ = ["Mesh", "drop_unreferenced", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
+__all__ = ["Mesh", "drop_unreferenced", "membrane_faces", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
 
 
 @dataclass
@@ -164,3 +164,16 @@ def face_tetrahedra(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
     tri = tri - origin
     vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
     return vol6, tri.sum(axis=1), origin
+
+
+def membrane_faces(f: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(faces,) bool: pairs of faces on the same three vertices with opposite winding, a wall inside a
+    solid (two closed bodies glued on a face), both copies; other duplicates are not marked."""
+    s = np.sort(f, axis=1)
+    n = np.int64(n_vertices)
+    key = (s[:, 0] * n + s[:, 1]) * n + s[:, 2]
+    parity = ((f[:, 0] < f[:, 1]).astype(int) + (f[:, 1] < f[:, 2]) + (f[:, 2] < f[:, 0])) % 2
+    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    odd = np.bincount(inverse, weights=parity, minlength=len(uniq))
+    membrane = (counts == 2) & (odd == 1)
+    return membrane[inverse]

@@ -11,7 +11,9 @@ Steps, each run only where it applies, stopping as soon as the mesh validates:
 5. union      overlapping closed shells merged into one solid with Manifold
 6. winding    only where faces cross: the region the surface winds around (its arrangement,
               split along the intersection curves; cells labelled by the generalized winding
-              number; see ``printprep.winding``); faces that cross nothing keep their vertices
+              number; see ``printprep.winding``); faces that cross nothing keep their vertices;
+              what rounding the arrangement to doubles leaves (slivers, the solid touching
+              itself along an edge) is settled where it is (``printprep.settle``)
 7. wrap       only with ``wrap=True``: CGAL's alpha wrap (watertight by construction), with
               the volume change and the largest deviation from the input reported
 
@@ -30,7 +32,7 @@ import numpy as np
 
 from printprep import backend
 from printprep.errors import BackendError, InputError, NotPrintable
-from printprep.mesh import Mesh, drop_unreferenced, face_areas
+from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
 __all__ = ["RepairStep", "RepairReport", "repair", "orient_outward"]
@@ -239,6 +241,7 @@ def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, An
     """The winding solid of ``mesh`` with its counts (and the volumes before and after), or None when CGAL
     refuses the faces, when there is nothing the arrangement resolves (no crossing pair; with
     ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant."""
+    from printprep.settle import settle
     from printprep.winding import winding_solid
 
     try:
@@ -249,6 +252,8 @@ def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, An
         return None  # nothing the arrangement can resolve (PyMeshLab's test sees near-touching faces only)
     if len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
         return None  # the faces wind around little of the part (the wrap remains)
+    if (settled := settle(out)) is not None:  # rounding's slivers and touching sides; else the later steps
+        out, changes["settled"] = settled
     return out, {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
 
 
@@ -314,7 +319,7 @@ def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> 
         (f["remove_null_faces"], {}),
         (f["remove_unreferenced"], {}),
     ]
-    membranes = _internal_membranes(mesh)
+    membranes = membrane_faces(mesh.faces, len(mesh.vertices))
     inner = Mesh(mesh.vertices, mesh.faces[~membranes], mesh.name)
     out = drop_unreferenced(_drop_degenerate(backend.pymeshlab_repair(inner, steps, "clean")))
     changes = {
@@ -324,20 +329,6 @@ def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> 
         "internal_faces_removed": int(membranes.sum()),
     }
     return "clean", f"merged vertices closer than {tol:.3g} mm, removed duplicate/degenerate faces", out, changes
-
-
-def _internal_membranes(mesh: Mesh) -> np.ndarray:
-    """Pairs of faces on the same three vertices with opposite winding: a wall inside a solid
-    (two closed bodies glued on a face). Both copies go; other duplicates keep one copy."""
-    f = mesh.faces
-    s = np.sort(f, axis=1)
-    n = np.int64(len(mesh.vertices))
-    key = (s[:, 0] * n + s[:, 1]) * n + s[:, 2]
-    parity = ((f[:, 0] < f[:, 1]).astype(int) + (f[:, 1] < f[:, 2]) + (f[:, 2] < f[:, 0])) % 2
-    uniq, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-    odd = np.bincount(inverse, weights=parity, minlength=len(uniq))
-    membrane = (counts == 2) & (odd == 1)
-    return membrane[inverse]
 
 
 def _drop_degenerate(mesh: Mesh) -> Mesh:

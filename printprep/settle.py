@@ -1,0 +1,191 @@
+"""The winding solid, settled: what rounding its exact arrangement to doubles leaves, made printable.
+
+CGAL computes the arrangement exactly and libigl rounds its vertices to doubles. CGAL then finds no
+crossing in the winding solid, but the solid may touch itself along an edge or at a point (two limbs
+meeting: more than two faces on an edge), hold faces with edges of nanometres where crossings met, and
+sheets a nanometre apart, which PyMeshLab's test (floating point, no exact predicates) reads as crossing.
+``settle`` takes these out where they are and nowhere else:
+
+1. both faces of each membrane (the same three vertices, opposite turns) are dropped;
+2. the solid is split where it touches itself: the faces round such an edge or vertex get copies of
+   it of their own (PyMeshLab's non-manifold repair by vertex splitting, no vertex moved);
+3. the slivers (faces of no area, or with an edge under SLIVER x the diagonal) in the trouble (below)
+   are collapsed edge by edge, each collapse kept only where it neither pinches the surface nor turns
+   a face over; where that does not do, manifold3d collapses them (its simplification at SLIVER x the
+   diagonal, in float32), and the vertices away from the trouble get their exact positions back;
+4. the copies of each split vertex move APART x the diagonal apart, each toward the middle of its own
+   faces, so the two sides no longer touch.
+
+The trouble is the faces PyMeshLab flags, the degenerate faces, the faces on an edge of more than two
+faces or in a membrane, and the vertices the split copied; SETTLE_RINGS rings of neighbours round it are
+tried, fewest first, until the result validates. A vertex moves by at most APART, or onto a vertex it
+shares a sliver with: the surface stays where the winding number put it (within 1e-6 of the diagonal).
+On the six self-intersecting files of ../shared/data this is what makes Wuson (51 open bodies rebuilt
+from a soup) printable; manmade parts whose arrangement has slivers only (manifold's self_intersectA)
+settle by the collapses alone, every face away from the crossings kept.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from printprep import backend
+from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
+from printprep.validate import DEGENERATE_AREA, edge_topology, validate
+
+__all__ = ["settle", "SLIVER", "APART", "SETTLE_RINGS"]
+
+SLIVER = 1e-6  # x diagonal: an edge shorter than this is a sliver's (the arrangement's rounding), collapsed
+APART = 1e-6  # x diagonal: how far each copy of a vertex where the solid touches itself moves into its own side
+SETTLE_RINGS = (0, 1, 2, 3, 5, 8)  # rings of neighbours round the trouble that may change, fewest first
+COLLAPSE_ROUNDS = 20
+
+
+def settle(solid: Mesh) -> tuple[Mesh, dict[str, Any]] | None:
+    """(the settled solid, what was done) when that validates as printable, else None (see the module)."""
+    f = backend.FILTERS
+    membranes = membrane_faces(solid.faces, len(solid.vertices))
+    base = drop_unreferenced(Mesh(solid.vertices, solid.faces[~membranes], solid.name))
+    if len(base.faces) == 0:
+        return None
+    steps: list[tuple[str, dict[str, Any]]] = [(f["repair_nm_edges"], {"method": "Split Vertices"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
+    split = drop_unreferenced(backend.pymeshlab_repair(base, steps * 2, "splitting where the solid touches itself"))
+    trouble = _trouble(solid, membranes, split)[cKDTree(solid.vertices).query(split.vertices)[1]]
+    counts = {"membrane_faces_removed": int(membranes.sum()), "vertices_split": int(len(split.vertices) - len(base.vertices)),
+              "trouble_vertices": int(trouble.sum())}
+    sliver_area, sliver_edge = DEGENERATE_AREA * solid.diagonal**2, SLIVER * solid.diagonal
+    tried: set[bytes] = set()  # a wider region that changes nothing is not validated again
+    for rings, region in _regions(split.faces, trouble):
+        collapsed, n = _collapse_slivers(split, region, sliver_area, sliver_edge)
+        out, apart = _move_apart(collapsed, APART * solid.diagonal)
+        if (key := _key(out)) in tried:
+            continue
+        tried.add(key)
+        if validate(out).printable:
+            return out, {**counts, "how": "collapsed in place", "rings": rings, "slivers_collapsed": n, "vertices_moved_apart": apart}
+    man, _ = split.to_manifold()
+    if man is None:
+        return None
+    rounded = Mesh.from_manifold(man.simplify(sliver_edge), solid.name)  # float32
+    if len(rounded.faces) == 0:
+        return None
+    dist, nearest = cKDTree(split.vertices).query(rounded.vertices)
+    only_rounded = dist <= 4 * np.finfo(np.float32).eps * float(np.abs(split.vertices).max())
+    everywhere: list[tuple[int | str, np.ndarray]] = [("all", np.ones(len(split.vertices), dtype=bool))]
+    for reach, region in [*_regions(split.faces, trouble), *everywhere]:
+        back = only_rounded & ~region[nearest]
+        v = rounded.vertices.copy()
+        v[back] = split.vertices[nearest[back]]
+        out, apart = _move_apart(Mesh(v, rounded.faces, solid.name), APART * solid.diagonal)
+        if (key := _key(out)) in tried:
+            continue
+        tried.add(key)
+        if validate(out).printable:
+            return out, {**counts, "how": "collapsed by manifold3d", "rings": reach,
+                         "faces_collapsed": int(len(split.faces) - len(out.faces)),
+                         "vertices_rounded": int(len(out.vertices) - back.sum()), "vertices_moved_apart": apart}
+    return None
+
+
+def _key(mesh: Mesh) -> bytes:
+    return mesh.vertices.tobytes() + mesh.faces.tobytes()
+
+
+def _regions(faces: np.ndarray, trouble: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(rings, the trouble grown by that many rings of neighbours) for each of SETTLE_RINGS."""
+    out, region, done = [], trouble.copy(), 0
+    for rings in SETTLE_RINGS:
+        for _ in range(rings - done):
+            region[faces[region[faces].any(axis=1)].ravel()] = True
+        done = rings
+        out.append((rings, region.copy()))
+    return out
+
+
+def _trouble(solid: Mesh, membranes: np.ndarray, split: Mesh) -> np.ndarray:
+    """(vertices of ``solid``,) bool: the vertices of the faces PyMeshLab flags as crossing, of degenerate faces,
+    of faces on an edge of more than two faces or in a membrane, and those the split copied."""
+    _, flagged = backend.checks(solid)
+    bad = membranes | (face_areas(solid.vertices, solid.faces) <= DEGENERATE_AREA * solid.diagonal**2)
+    if flagged is not None:
+        bad |= flagged
+    topo = edge_topology(solid.faces, len(solid.vertices))
+    bad |= (topo["counts"][topo["face_of_halfedge_edge"]] > 2).reshape(-1, 3).any(axis=1)
+    mark = np.zeros(len(solid.vertices), dtype=bool)
+    mark[solid.faces[bad].ravel()] = True
+    _, inverse, counts = np.unique(split.vertices, axis=0, return_inverse=True, return_counts=True)
+    copied = split.vertices[counts[inverse.ravel()] > 1]
+    if len(copied):
+        mark[cKDTree(solid.vertices).query(copied)[1]] = True
+    return mark
+
+
+def _collapse_slivers(mesh: Mesh, movable: np.ndarray, min_area: float, min_edge: float) -> tuple[Mesh, int]:
+    """Each sliver whose vertices are all ``movable`` loses its shortest edge: the edge's second vertex joins
+    its first, which keeps its position, where the two share exactly the two neighbours across the edge (the
+    link condition: no pinch) and no other face round the second turns over. Rounds of independent collapses
+    until none is left or none can be made; (the mesh, collapses)."""
+    v, f = mesh.vertices, mesh.faces.copy()
+    total = 0
+    for _ in range(COLLAPSE_ROUNDS):
+        edges = np.linalg.norm(v[f] - v[np.roll(f, -1, axis=1)], axis=2)  # edge k runs corner k -> k + 1
+        sliver = ((face_areas(v, f) <= min_area) | (edges.min(axis=1) < min_edge)) & movable[f].all(axis=1)
+        if not sliver.any():
+            break
+        faces_of: dict[int, list[int]] = {}
+        for i, tri in enumerate(f.tolist()):
+            for x in tri:
+                faces_of.setdefault(x, []).append(i)
+        locked: set[int] = set()
+        alive = np.ones(len(f), dtype=bool)
+        done = 0
+        candidates = np.nonzero(sliver)[0]
+        for i in candidates[np.argsort(edges[candidates].min(axis=1))]:
+            k = int(np.argmin(edges[i]))
+            a, b = int(f[i, k]), int(f[i, (k + 1) % 3])
+            if a in locked or b in locked:
+                continue
+            around_a, around_b = set(faces_of[a]), set(faces_of[b])
+            across = around_a & around_b
+            if len(across) != 2:
+                continue
+            ring_a = {x for j in around_a for x in f[j].tolist()} - {a}
+            ring_b = {x for j in around_b for x in f[j].tolist()} - {b}
+            if ring_a & ring_b != {x for j in across for x in f[j].tolist()} - {a, b}:
+                continue  # the collapse would pinch the surface
+            moved = np.array(sorted(around_b - across), dtype=np.int64)
+            before = np.cross(v[f[moved, 1]] - v[f[moved, 0]], v[f[moved, 2]] - v[f[moved, 0]])
+            after_faces = np.where(f[moved] == b, a, f[moved])
+            after = np.cross(v[after_faces[:, 1]] - v[after_faces[:, 0]], v[after_faces[:, 2]] - v[after_faces[:, 0]])
+            if ((before * after).sum(axis=1) < 0).any():
+                continue  # a face would turn over
+            f[moved] = after_faces
+            alive[list(across)] = False
+            locked |= ring_a | ring_b | {a, b}
+            done += 1
+        f = f[alive]
+        total += done
+        if not done:
+            break
+    return drop_unreferenced(Mesh(v, f, mesh.name, list(mesh.warnings))), total
+
+
+def _move_apart(mesh: Mesh, distance: float) -> tuple[Mesh, int]:
+    """Vertices that share a position (the copies of a split vertex) each moved ``distance`` toward the mean of
+    its faces' centroids; (the mesh, how many moved)."""
+    v, f = mesh.vertices.copy(), mesh.faces
+    _, inverse, counts = np.unique(v, axis=0, return_inverse=True, return_counts=True)
+    shared = counts[inverse.ravel()] > 1
+    if not shared.any():
+        return mesh, 0
+    centre = np.zeros_like(v)
+    np.add.at(centre, f.ravel(), np.repeat(v[f].mean(axis=1), 3, axis=0))
+    centre /= np.maximum(np.bincount(f.ravel(), minlength=len(v)), 1)[:, None]
+    toward = centre - v
+    length = np.linalg.norm(toward, axis=1)
+    length[length == 0] = 1.0
+    v[shared] += distance * toward[shared] / length[shared, None]
+    return Mesh(v, f, mesh.name, list(mesh.warnings)), int(shared.sum())
