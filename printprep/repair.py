@@ -46,6 +46,8 @@ KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part t
 REFILL_RINGS = (0, 1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, fewest first
 REFILL_MAX_VOLUME = 0.005  # relative volume change a refill may make
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
+APART_NOTE = "1e-6 of the diagonal"  # printprep.settle.APART, as the report says it
+CHECKED = "_validation"  # a step's changes may carry the validation of its result under this key (taken out, not reported)
 
 
 @dataclass
@@ -203,7 +205,7 @@ def _climb(mesh: Mesh, val: Validation, steps: list[RepairStep], options: dict[s
                 crashed.append(str(exc))
                 continue
             if result is not None and (result[2].faces.shape != current.faces.shape or not np.array_equal(result[2].faces, current.faces)):
-                new_val = validate(result[2])
+                new_val = result[3].pop(CHECKED, None) or validate(result[2])
                 steps.append(RepairStep(result[0], result[1], _summary(current, val), _summary(result[2], new_val), result[3]))
                 current, val = result[2], new_val
         if val.printable or len(steps) == before:
@@ -217,10 +219,10 @@ def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say
     if (found := _winding_of(mesh, openings_count=False)) is None:
         return None
     out, changes = found
-    new_val = validate(out)
+    new_val = changes.pop(CHECKED, None) or validate(out)
     action = (f"rebuilt from a soup: its open pieces cross ({changes['crossing_pairs']:,} crossing face pairs), so the solid is the "
               f"region the faces wind around ({changes['openings_closed']:,} openings closed, {changes['faces_split']:,} faces split, "
-              f"{changes['faces_removed_inner']:,} pieces inside removed)")
+              f"{changes['faces_removed_inner']:,} pieces inside removed){_settled_note(changes)}")
     steps.append(RepairStep("soup", action, _summary(mesh, val), _summary(out, new_val), changes))
     return out, new_val
 
@@ -252,8 +254,8 @@ def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, An
         return None  # nothing the arrangement can resolve (PyMeshLab's test sees near-touching faces only)
     if len(out.faces) == 0 or out.diagonal < KEEP_EXTENT * mesh.diagonal or out.area < KEEP_AREA * mesh.area:
         return None  # the faces wind around little of the part (the wrap remains)
-    if (settled := settle(out)) is not None:  # rounding's slivers and touching sides; else the later steps
-        out, changes["settled"] = settled
+    if (settled := settle(out, mesh)) is not None:  # rounding's slivers and touching sides; else the later steps
+        out, changes["settled"], changes[CHECKED] = settled
     return out, {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
 
 
@@ -262,8 +264,15 @@ def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dic
         return None
     out, changes = found
     action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "
-              f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed)")
+              f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed){_settled_note(changes)}")
     return "winding", action, out, changes
+
+
+def _settled_note(changes: dict[str, Any]) -> str:
+    if (done := changes.get("settled")) is None:
+        return ""
+    return (f"; what rounding the arrangement left settled ({done['how']}: {done['vertices_split']:,} vertices split where the solid "
+            f"touched itself, {done['vertices_moved_apart']:,} copies moved {APART_NOTE} apart)")
 
 
 def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:

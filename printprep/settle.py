@@ -30,11 +30,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from printprep import backend
 from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
-from printprep.validate import DEGENERATE_AREA, edge_topology, validate
+from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, validate
 
 __all__ = ["settle", "SLIVER", "APART", "SETTLE_RINGS"]
 
@@ -44,16 +46,22 @@ SETTLE_RINGS = (0, 1, 2, 3, 5, 8)  # rings of neighbours round the trouble that 
 COLLAPSE_ROUNDS = 20
 
 
-def settle(solid: Mesh) -> tuple[Mesh, dict[str, Any]] | None:
-    """(the settled solid, what was done) when that validates as printable, else None (see the module)."""
+def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation] | None:
+    """(the settled solid, what was done, its validation) when that validates as printable, else None (see
+    the module). ``source`` is the mesh the solid was computed from: the faces the solid shares with it
+    (the same three vertex positions) are not trouble."""
     f = backend.FILTERS
     membranes = membrane_faces(solid.faces, len(solid.vertices))
     base = drop_unreferenced(Mesh(solid.vertices, solid.faces[~membranes], solid.name))
     if len(base.faces) == 0:
         return None
-    steps: list[tuple[str, dict[str, Any]]] = [(f["repair_nm_edges"], {"method": "Split Vertices"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
-    split = drop_unreferenced(backend.pymeshlab_repair(base, steps * 2, "splitting where the solid touches itself"))
-    trouble = _trouble(solid, membranes, split)[cKDTree(solid.vertices).query(split.vertices)[1]]
+    topo = edge_topology(base.faces, len(base.vertices))
+    many = (topo["counts"][topo["face_of_halfedge_edge"]] > 2).reshape(-1, 3).any(axis=1)
+    split = base
+    if many.any() or _pinched(base.faces, len(base.vertices)).any():
+        steps: list[tuple[str, dict[str, Any]]] = [(f["repair_nm_edges"], {"method": "Split Vertices"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
+        split = drop_unreferenced(backend.pymeshlab_repair(base, steps * 2, "splitting where the solid touches itself"))
+    trouble = _trouble(solid, source, membranes, split)[cKDTree(solid.vertices).query(split.vertices)[1]]
     counts = {"membrane_faces_removed": int(membranes.sum()), "vertices_split": int(len(split.vertices) - len(base.vertices)),
               "trouble_vertices": int(trouble.sum())}
     sliver_area, sliver_edge = DEGENERATE_AREA * solid.diagonal**2, SLIVER * solid.diagonal
@@ -64,8 +72,8 @@ def settle(solid: Mesh) -> tuple[Mesh, dict[str, Any]] | None:
         if (key := _key(out)) in tried:
             continue
         tried.add(key)
-        if validate(out).printable:
-            return out, {**counts, "how": "collapsed in place", "rings": rings, "slivers_collapsed": n, "vertices_moved_apart": apart}
+        if (check := validate(out)).printable:
+            return out, {**counts, "how": "collapsed in place", "rings": rings, "slivers_collapsed": n, "vertices_moved_apart": apart}, check
     man, _ = split.to_manifold()
     if man is None:
         return None
@@ -83,10 +91,10 @@ def settle(solid: Mesh) -> tuple[Mesh, dict[str, Any]] | None:
         if (key := _key(out)) in tried:
             continue
         tried.add(key)
-        if validate(out).printable:
+        if (check := validate(out)).printable:
             return out, {**counts, "how": "collapsed by manifold3d", "rings": reach,
                          "faces_collapsed": int(len(split.faces) - len(out.faces)),
-                         "vertices_rounded": int(len(out.vertices) - back.sum()), "vertices_moved_apart": apart}
+                         "vertices_rounded": int(len(out.vertices) - back.sum()), "vertices_moved_apart": apart}, check
     return None
 
 
@@ -105,13 +113,12 @@ def _regions(faces: np.ndarray, trouble: np.ndarray) -> list[tuple[int, np.ndarr
     return out
 
 
-def _trouble(solid: Mesh, membranes: np.ndarray, split: Mesh) -> np.ndarray:
-    """(vertices of ``solid``,) bool: the vertices of the faces PyMeshLab flags as crossing, of degenerate faces,
-    of faces on an edge of more than two faces or in a membrane, and those the split copied."""
-    _, flagged = backend.checks(solid)
+def _trouble(solid: Mesh, source: Mesh, membranes: np.ndarray, split: Mesh) -> np.ndarray:
+    """(vertices of ``solid``,) bool: the vertices of its faces that are not faces of ``source`` (pieces of the
+    faces the arrangement split, caps across openings), of degenerate faces, of faces on an edge of more than
+    two faces or in a membrane, and those the split copied."""
     bad = membranes | (face_areas(solid.vertices, solid.faces) <= DEGENERATE_AREA * solid.diagonal**2)
-    if flagged is not None:
-        bad |= flagged
+    bad |= ~np.isin(_face_keys(solid), _face_keys(source))
     topo = edge_topology(solid.faces, len(solid.vertices))
     bad |= (topo["counts"][topo["face_of_halfedge_edge"]] > 2).reshape(-1, 3).any(axis=1)
     mark = np.zeros(len(solid.vertices), dtype=bool)
@@ -121,6 +128,31 @@ def _trouble(solid: Mesh, membranes: np.ndarray, split: Mesh) -> np.ndarray:
     if len(copied):
         mark[cKDTree(solid.vertices).query(copied)[1]] = True
     return mark
+
+
+def _face_keys(mesh: Mesh) -> np.ndarray:
+    """One key per face: its three vertex positions, in sorted order (faces of two meshes compare by position)."""
+    corners = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]
+    return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
+
+
+def _pinched(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(vertices,) bool: vertices whose faces form more than one fan (joined through the edges at the vertex)."""
+    corner_vertex = faces.ravel()
+    n = len(corner_vertex)
+    # corners of one face at one vertex join the corners across each of the two edges at that vertex
+    heads, tails = corner_vertex, np.roll(faces, -1, axis=1).ravel()
+    key_edge = np.minimum(heads, tails).astype(np.int64) * n_vertices + np.maximum(heads, tails)
+    order = np.argsort(key_edge, kind="stable")
+    same = key_edge[order][1:] == key_edge[order][:-1]
+    a, b = order[:-1][same], order[1:][same]  # half-edges on one edge (corner k runs k -> k + 1)
+    na, nb = (a // 3) * 3 + (a % 3 + 1) % 3, (b // 3) * 3 + (b % 3 + 1) % 3  # the corners at the half-edges' heads
+    # each end of the edge joins the two faces' corners there, whichever way the faces run it
+    pairs = np.vstack([np.stack(p, axis=1) for p in ((a, nb), (na, b), (a, b), (na, nb))])
+    pairs = pairs[corner_vertex[pairs[:, 0]] == corner_vertex[pairs[:, 1]]]
+    _, fan = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)), directed=False)
+    fans = np.unique(np.stack([corner_vertex, fan], axis=1), axis=0)
+    return np.bincount(fans[:, 0], minlength=n_vertices) > 1
 
 
 def _collapse_slivers(mesh: Mesh, movable: np.ndarray, min_area: float, min_edge: float) -> tuple[Mesh, int]:

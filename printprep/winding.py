@@ -34,6 +34,7 @@ __all__ = ["winding_solid", "close_openings", "INSIDE", "MIN_SOLID_FACES"]
 INSIDE = 0.5  # |generalized winding number| at or above which a cell is solid (Jacobson et al. 2013)
 MIN_SOLID_FACES = 4  # a piece with fewer faces cannot bound a volume (a tetrahedron has four)
 OFFSET = 1e-5  # x bounding-box diagonal: how far beside a face its cells' winding is read
+CELL_PROBES = 2000  # probes per cell whose winding number is read, at most (drawn by area)
 
 
 def close_openings(mesh: Mesh) -> tuple[Mesh, int]:
@@ -82,10 +83,11 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     closed, openings = close_openings(Mesh(mesh.vertices, solid_faces, mesh.name))
     vv, ff, birth, n_cells, cells, pairs = backend.arrangement(closed)
     probes = np.concatenate(_probes(vv, ff, OFFSET * mesh.diagonal))
-    w = igl.fast_winding_number(mesh.vertices, mesh.faces, probes)  # the faces as they came, not the fans
     side = np.concatenate([cells[:, 0], cells[:, 1]])
     weight = np.concatenate([face_areas(vv, ff)] * 2)
-    inside = _cell_inside(w, side, weight, n_cells)
+    pick, weight = _sample(side, weight, n_cells)
+    w = igl.fast_winding_number(mesh.vertices, mesh.faces, probes[pick])  # the faces as they came, not the fans
+    inside = _cell_inside(w, side[pick], weight, n_cells)
     pos, neg = inside[cells[:, 0]], inside[cells[:, 1]]
     keep = pos != neg
     faces = ff[keep].copy()
@@ -107,6 +109,26 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
         "faces_after": int(len(out.faces)),
     }
     return out, info
+
+
+def _sample(side: np.ndarray, weight: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the probes whose winding number is read, their weights): every probe of a cell with at most
+    CELL_PROBES, else CELL_PROBES of them drawn by area (seeded) and weighted alike, so that their median
+    stands for the area-weighted median of all. Reading every probe of a 50k-face part took 1.2 s of 1.3."""
+    order = np.argsort(side, kind="stable")
+    start = np.searchsorted(side[order], np.arange(n_cells + 1))
+    rng = np.random.default_rng(0)
+    picks, weights = [], []
+    for k in range(n_cells):
+        mine = order[start[k]:start[k + 1]]
+        if len(mine) <= CELL_PROBES:
+            picks.append(mine)
+            weights.append(weight[mine])
+        else:
+            p = weight[mine] / weight[mine].sum() if weight[mine].sum() > 0 else None
+            picks.append(np.sort(rng.choice(mine, CELL_PROBES, replace=False, p=p)))
+            weights.append(np.ones(CELL_PROBES))
+    return np.concatenate(picks), np.concatenate(weights)
 
 
 def _cell_inside(w: np.ndarray, side: np.ndarray, weight: np.ndarray, n_cells: int) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from printprep.io import read_mesh
 from printprep.mesh import Mesh
@@ -173,3 +174,41 @@ def test_open_pieces_that_cross_are_rebuilt_from_a_soup() -> None:
     _, d, _ = trimesh.proximity.closest_point(t, fixed.vertices)
     on_surface = d <= 0.0005 * mesh.diagonal
     assert on_surface.sum() >= len(d) - info["openings_closed"]  # all but the centres of the fans that close the openings
+
+
+def test_open_bodies_that_cross_and_touch_are_rebuilt_and_settled() -> None:
+    """assimp's Wuson: 51 open bodies that cross (409 faces flagged). Its winding solid is exact but, rounded
+    to doubles, touches itself along 18 edges and holds faces of nanometre edges that PyMeshLab reads as
+    crossing; settled (split there, slivers collapsed, the copies moved 1e-6 of the diagonal apart) it is
+    printable without the wrap, with the winding solid's volume, every vertex but the openings' fan centres
+    on the input surface."""
+    mesh, _ = read_mesh(MESHES / "assimp_Wuson.stl")
+    solid, info = winding_solid(mesh)
+    fixed, rep = repair(mesh)
+    assert rep.after.printable, [c.detail for c in rep.after.failed]
+    assert [s.name for s in rep.steps][0] == "soup" and "wrap" not in [s.name for s in rep.steps]
+    settled = rep.steps[0].changes["settled"]
+    assert settled["vertices_split"] > 0 and settled["vertices_moved_apart"] > 0
+    assert fixed.volume == pytest.approx(solid.volume, rel=0.005)
+    _, d, _ = trimesh.proximity.closest_point(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), fixed.vertices)
+    assert (d <= 0.0005 * mesh.diagonal).sum() >= len(d) - info["openings_closed"]
+
+
+def test_two_solids_touching_along_an_edge_are_moved_apart_by_a_hair() -> None:
+    """Two unit cubes sharing one edge (four faces on it): split there, the copies moved apart, printable; the
+    volume and every vertex where they were, within 1e-5 of the diagonal."""
+    from printprep.settle import settle
+
+    a = trimesh.creation.box(extents=(1, 1, 1))
+    b = trimesh.creation.box(extents=(1, 1, 1))
+    b.apply_translation((1, 1, 0))
+    corners, index = np.unique(np.vstack([a.vertices, b.vertices]), axis=0, return_inverse=True)
+    both = Mesh(corners, index.ravel()[np.vstack([a.faces, b.faces + len(a.vertices)])])
+    assert validate(both).count("non_manifold_edges") == 1
+    settled = settle(both, both)
+    assert settled is not None
+    out, info, check = settled
+    assert check.printable and validate(out).printable and info["vertices_split"] == 2 and info["vertices_moved_apart"] == 4
+    assert out.volume == pytest.approx(2.0, rel=1e-5)
+    moved, _ = cKDTree(corners).query(out.vertices)
+    assert 0 < moved.max() < 1e-5 * both.diagonal
