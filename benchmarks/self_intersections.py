@@ -1,5 +1,6 @@
 """Self-intersecting parts: `printprep repair` without and with `--wrap`, against MeshFix (pymeshfix, where
-installed), on the defective meshes of ../shared/data that describe a part.
+installed), on the defective meshes of ../shared/data that describe a part, and on a generated 51k-face part whose ends pass
+through each other (``bent_part``: the time a print shop waits on a large part with a few hundred crossing faces).
 
 For each file and method: printable (printprep's validation of the result: trimesh, manifold3d and
 PyMeshLab's self-intersection test), faces the input has that the result does not (changed), the volume
@@ -40,6 +41,17 @@ def _meshfix(mesh: Mesh) -> Mesh:
     return Mesh(np.asarray(fix.points, float), np.asarray(fix.faces, np.int64))
 
 
+def bent_part(count: int = 113, overlap: float = 1.12) -> Mesh:
+    """A closed part whose ends pass through each other: an ellipsoid 24 x 2 x 2 (a UV sphere of ``count`` x
+    ``count``: 51,072 faces) bent round a circle ``overlap`` times too short for it. One shell, manifold3d NoError."""
+    s = trimesh.creation.uv_sphere(radius=1.0, count=[count, count])
+    v = s.vertices * [12.0, 1.0, 1.0]
+    radius = 24.0 / (2 * np.pi * overlap)
+    angle, r = v[:, 0] / radius, radius + v[:, 1]
+    mesh = Mesh(np.stack([r * np.cos(angle), r * np.sin(angle), v[:, 2]], axis=1), s.faces, "bent")
+    return mesh if mesh.volume > 0 else Mesh(mesh.vertices, mesh.faces[:, ::-1], "bent")
+
+
 def _row(name: str, method: str, mesh: Mesh, out: Mesh | None, seconds: float, reference: float | None, note: str = "") -> str:
     if out is None or len(out.faces) == 0:
         return f"| {name} | {method} | no | | | | | {seconds:.1f} | {note or 'nothing left'} |"
@@ -59,8 +71,8 @@ def main() -> None:
     a = ap.parse_args()
     print("| file | method | printable | input faces changed | faces out | volume vs winding solid | farthest vertex from the input (share of diagonal) | s | note |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for name in FILES:
-        mesh, _, _ = read_input(SHARED / name)
+    for name in [*FILES, "bent"]:
+        mesh = bent_part() if name == "bent" else read_input(SHARED / name)[0]
         si = validate(mesh).count("self_intersections")
         try:
             solid = winding_solid(mesh)[0]
@@ -68,7 +80,7 @@ def main() -> None:
             reference: float | None = float(solid.volume) if solid.area >= 0.25 * mesh.area else None
         except PrintprepError:
             reference = None
-        label = f"{name} ({si} crossing faces)"
+        label = f"{'bent ellipsoid, generated, 51,072 faces' if name == 'bent' else name} ({si} crossing faces)"
         methods = ["meshfix"] if a.meshfix_only else ["printprep repair", "printprep repair --wrap"]
         for method in methods:
             t = time.perf_counter()
