@@ -151,8 +151,8 @@ def _pinched(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     pairs = np.vstack([np.stack(p, axis=1) for p in ((a, nb), (na, b), (a, b), (na, nb))])
     pairs = pairs[corner_vertex[pairs[:, 0]] == corner_vertex[pairs[:, 1]]]
     _, fan = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)), directed=False)
-    fans = np.unique(np.stack([corner_vertex, fan], axis=1), axis=0)
-    return np.bincount(fans[:, 0], minlength=n_vertices) > 1
+    fans = np.unique(corner_vertex.astype(np.int64) * n + fan)  # one key per (vertex, fan)
+    return np.bincount(fans // n, minlength=n_vertices) > 1
 
 
 def _collapse_slivers(mesh: Mesh, movable: np.ndarray, min_area: float, min_edge: float) -> tuple[Mesh, int]:

@@ -194,21 +194,40 @@ def test_open_bodies_that_cross_and_touch_are_rebuilt_and_settled() -> None:
     assert (d <= 0.0005 * mesh.diagonal).sum() >= len(d) - info["openings_closed"]
 
 
-def test_two_solids_touching_along_an_edge_are_moved_apart_by_a_hair() -> None:
-    """Two unit cubes sharing one edge (four faces on it): split there, the copies moved apart, printable; the
-    volume and every vertex where they were, within 1e-5 of the diagonal."""
+@pytest.mark.parametrize(("offset", "split", "moved"), [((1, 1, 0), 2, 4), ((1, 1, 1), 1, 2)], ids=["edge", "corner"])
+def test_two_solids_touching_along_an_edge_or_at_a_corner_are_moved_apart_by_a_hair(offset, split, moved) -> None:
+    """Two unit cubes sharing one edge (four faces on it) or one corner (a pinched vertex): split there, the
+    copies moved apart, printable; the volume and every vertex where they were, within 1e-5 of the diagonal."""
     from printprep.settle import settle
 
     a = trimesh.creation.box(extents=(1, 1, 1))
     b = trimesh.creation.box(extents=(1, 1, 1))
-    b.apply_translation((1, 1, 0))
+    b.apply_translation(offset)
     corners, index = np.unique(np.vstack([a.vertices, b.vertices]), axis=0, return_inverse=True)
     both = Mesh(corners, index.ravel()[np.vstack([a.faces, b.faces + len(a.vertices)])])
-    assert validate(both).count("non_manifold_edges") == 1
+    assert not validate(both).printable
     settled = settle(both, both)
     assert settled is not None
     out, info, check = settled
-    assert check.printable and validate(out).printable and info["vertices_split"] == 2 and info["vertices_moved_apart"] == 4
+    assert check.printable and validate(out).printable and info["vertices_split"] == split and info["vertices_moved_apart"] == moved
     assert out.volume == pytest.approx(2.0, rel=1e-5)
-    moved, _ = cKDTree(corners).query(out.vertices)
-    assert 0 < moved.max() < 1e-5 * both.diagonal
+    shift, _ = cKDTree(corners).query(out.vertices)
+    assert 0 < shift.max() < 1e-5 * both.diagonal
+
+
+def test_a_part_pushed_through_itself_is_printable_without_the_wrap() -> None:
+    """Spot with its front quarter pushed back into its body (one closed shell, 137 faces flagged): the winding
+    solid, settled, is printable, with the winding solid's volume and every vertex on the input surface."""
+    spot, _ = read_mesh(MESHES / "c3d_spot.obj")
+    v = spot.vertices.copy()
+    ax = int(np.argmax(np.ptp(v, axis=0)))  # along its length
+    lo, length = v[:, ax].min(), np.ptp(v[:, ax])
+    v[:, ax] -= 0.35 * length * np.clip((v[:, ax] - lo - 0.75 * length) / (0.25 * length), 0, 1)
+    pushed = Mesh(v, spot.faces)
+    assert validate(pushed).count("self_intersections") > 100
+    fixed, rep = repair(pushed)
+    assert rep.after.printable, [c.detail for c in rep.after.failed]
+    assert [s.name for s in rep.steps] == ["winding"] and "settled" in rep.steps[0].changes
+    assert fixed.volume == pytest.approx(winding_solid(pushed)[0].volume, rel=0.005)
+    _, d, _ = trimesh.proximity.closest_point(pushed.to_trimesh(), fixed.vertices)
+    assert d.max() < 0.0005 * pushed.diagonal
