@@ -307,8 +307,32 @@ def points_distance(points: np.ndarray, target: Mesh) -> dict[str, float]:
 def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:
     from igl.copyleft import cgal
 
-    vv, ff, pairs, birth, unique = cgal.remesh_self_intersections(v, f, stitch_all=True)
-    ff = unique[ff]
+    # Only the faces that cross and the ring round them are remeshed (CGAL remeshing every face of a 51k-face
+    # part with 460 crossing took 1.1-1.5 s): the rest keep their vertices, the same arrangement face for face
+    # (checked on the six self-intersecting files of ../shared/data and a generated 51k-face part).
+    _, first, index = np.unique(v, axis=0, return_index=True, return_inverse=True)  # exact duplicates merged, as stitching does
+    keep = np.sort(first)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    v, f = v[keep], rank[index.ravel()][f]  # the input's order kept
+    pairs = cgal.remesh_self_intersections(v, f, detect_only=True)[2]
+    near = np.zeros(len(v), dtype=bool)
+    near[f[np.unique(pairs.ravel())].ravel()] = True
+    crossing = np.nonzero(near[f].any(axis=1))[0]
+    rest = np.setdiff1d(np.arange(len(f)), crossing)
+    used, local = np.unique(f[crossing].ravel(), return_inverse=True)
+    if len(crossing):
+        sv, sf, pairs, sbirth, unique = cgal.remesh_self_intersections(v[used], local.reshape(-1, 3), stitch_all=False)
+    if len(crossing) == 0 or not np.array_equal(sv[: len(used)], v[used]):  # (libigl gives the input vertices first)
+        vv, ff, pairs, birth, unique = cgal.remesh_self_intersections(v, f, stitch_all=True)
+        ff = unique[ff]
+    else:
+        whole = np.concatenate([used, len(v) + np.arange(len(sv) - len(used))])  # each remeshed vertex in the whole
+        vv = np.vstack([v, sv[len(used):]])
+        ff = np.vstack([f[rest], whole[unique[sf]]])
+        birth = np.concatenate([rest, crossing[sbirth]])
+        order = np.argsort(birth, kind="stable")
+        ff, birth = ff[order], birth[order]
     keep = (ff[:, 0] != ff[:, 1]) & (ff[:, 1] != ff[:, 2]) & (ff[:, 0] != ff[:, 2])
     ff, birth = ff[keep], birth[keep]
     used, inverse = np.unique(ff.ravel(), return_inverse=True)

@@ -167,9 +167,9 @@ def _collapse_slivers(mesh: Mesh, movable: np.ndarray, min_area: float, min_edge
         sliver = ((face_areas(v, f) <= min_area) | (edges.min(axis=1) < min_edge)) & movable[f].all(axis=1)
         if not sliver.any():
             break
-        faces_of: dict[int, list[int]] = {}
-        for i, tri in enumerate(f.tolist()):
-            for x in tri:
+        faces_of: dict[int, list[int]] = {}  # the faces round each vertex of a face with a movable vertex
+        for i in np.nonzero(movable[f].any(axis=1))[0].tolist():
+            for x in f[i].tolist():
                 faces_of.setdefault(x, []).append(i)
         locked: set[int] = set()
         alive = np.ones(len(f), dtype=bool)

@@ -231,3 +231,30 @@ def test_a_part_pushed_through_itself_is_printable_without_the_wrap() -> None:
     assert fixed.volume == pytest.approx(winding_solid(pushed)[0].volume, rel=0.005)
     _, d, _ = trimesh.proximity.closest_point(pushed.to_trimesh(), fixed.vertices)
     assert d.max() < 0.0005 * pushed.diagonal
+
+
+@pytest.mark.parametrize("name", ["manifold_self_intersectA.obj", "assimp_Wuson.stl", "c3d_beetle.obj"])
+def test_remeshing_the_crossing_faces_alone_gives_the_arrangement_of_all(name) -> None:
+    """The arrangement remeshes only the faces that cross and the ring round them: the same faces (by vertex
+    positions), cells, births and crossing pairs as CGAL remeshing every face."""
+    from igl.copyleft import cgal
+
+    from printprep import backend
+    from printprep.mesh import face_areas
+
+    mesh, _ = read_mesh(MESHES / name)
+    closed, _ = close_openings(Mesh(mesh.vertices, mesh.faces[face_areas(mesh.vertices, mesh.faces) > 0]))
+    vv, ff, pairs, birth, unique = cgal.remesh_self_intersections(closed.vertices, closed.faces, stitch_all=True)
+    ff = unique[ff]
+    proper = (ff[:, 0] != ff[:, 1]) & (ff[:, 1] != ff[:, 2]) & (ff[:, 0] != ff[:, 2])
+    ff, birth = ff[proper], birth[proper]
+    used, inverse = np.unique(ff.ravel(), return_inverse=True)
+    vv, ff = vv[used], inverse.reshape(-1, 3)
+    n_cells, _ = cgal.extract_cells(vv, ff)
+    v2, f2, birth2, n_cells2, _, pairs2 = backend.arrangement(closed)
+
+    def triangles(v: np.ndarray, f: np.ndarray) -> list[bytes]:
+        return sorted(np.sort(c.view("V24").ravel()).tobytes() for c in v[f])
+
+    assert triangles(vv, ff) == triangles(v2, f2)
+    assert (n_cells2, pairs2) == (n_cells, len(pairs)) and np.array_equal(np.sort(birth2), np.sort(birth))
