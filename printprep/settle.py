@@ -48,8 +48,8 @@ COLLAPSE_ROUNDS = 20
 
 def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation] | None:
     """(the settled solid, what was done, its validation) when that validates as printable, else None (see
-    the module). ``source`` is the mesh the solid was computed from: the faces the solid shares with it
-    (the same three vertex positions) are not trouble."""
+    the module). ``source`` is the mesh the solid was computed from: where the solid has only its vertices,
+    it is not trouble."""
     f = backend.FILTERS
     membranes = membrane_faces(solid.faces, len(solid.vertices))
     base = drop_unreferenced(Mesh(solid.vertices, solid.faces[~membranes], solid.name))
@@ -114,11 +114,11 @@ def _regions(faces: np.ndarray, trouble: np.ndarray) -> list[tuple[int, np.ndarr
 
 
 def _trouble(solid: Mesh, source: Mesh, membranes: np.ndarray, split: Mesh) -> np.ndarray:
-    """(vertices of ``solid``,) bool: the vertices of its faces that are not faces of ``source`` (pieces of the
-    faces the arrangement split, caps across openings), of degenerate faces, of faces on an edge of more than
-    two faces or in a membrane, and those the split copied."""
-    bad = membranes | (face_areas(solid.vertices, solid.faces) <= DEGENERATE_AREA * solid.diagonal**2)
-    bad |= ~np.isin(_face_keys(solid), _face_keys(source))
+    """(vertices of ``solid``,) bool: the vertices ``source`` does not have (where the arrangement's faces
+    cross, the centres of the caps across openings) and those of their faces, of degenerate faces, of faces on
+    an edge of more than two faces or in a membrane, and those the split copied."""
+    fresh = cKDTree(source.vertices).query(solid.vertices)[0] > 0
+    bad = membranes | (face_areas(solid.vertices, solid.faces) <= DEGENERATE_AREA * solid.diagonal**2) | fresh[solid.faces].any(axis=1)
     topo = edge_topology(solid.faces, len(solid.vertices))
     bad |= (topo["counts"][topo["face_of_halfedge_edge"]] > 2).reshape(-1, 3).any(axis=1)
     mark = np.zeros(len(solid.vertices), dtype=bool)
@@ -128,12 +128,6 @@ def _trouble(solid: Mesh, source: Mesh, membranes: np.ndarray, split: Mesh) -> n
     if len(copied):
         mark[cKDTree(solid.vertices).query(copied)[1]] = True
     return mark
-
-
-def _face_keys(mesh: Mesh) -> np.ndarray:
-    """One key per face: its three vertex positions, in sorted order (faces of two meshes compare by position)."""
-    corners = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]
-    return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
 
 
 def _pinched(faces: np.ndarray, n_vertices: int) -> np.ndarray:
