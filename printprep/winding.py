@@ -85,7 +85,7 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     probes = np.concatenate(_probes(vv, ff, OFFSET * mesh.diagonal))
     side = np.concatenate([cells[:, 0], cells[:, 1]])
     weight = np.concatenate([face_areas(vv, ff)] * 2)
-    pick, weight = _sample(side, weight, n_cells)
+    pick, weight = _sample(side, weight, probes, n_cells)
     w = igl.fast_winding_number(mesh.vertices, mesh.faces, probes[pick])  # the faces as they came, not the fans
     inside = _cell_inside(w, side[pick], weight, n_cells)
     pos, neg = inside[cells[:, 0]], inside[cells[:, 1]]
@@ -111,24 +111,36 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     return out, info
 
 
-def _sample(side: np.ndarray, weight: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """(the probes whose winding number is read, their weights): every probe of a cell with at most
-    CELL_PROBES, else CELL_PROBES of them drawn by area (seeded) and weighted alike, so that their median
-    stands for the area-weighted median of all. Reading every probe of a 50k-face part took 1.2 s of 1.3."""
+def _sample(side: np.ndarray, weight: np.ndarray, probes: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the probes whose winding number is read, their weights): none of the outside cell's (it is outside),
+    every probe of a cell with at most CELL_PROBES, else the CELL_PROBES drawn by area (Efraimidis and
+    Spirakis's weighted sampling, each probe's random key a hash of its position, so that the draw does not
+    depend on the order of the faces), weighted alike: their median stands for the area-weighted median of
+    all. Reading every probe of a 51k-face part took 1.2 s of the winding step's 1.3."""
     order = np.argsort(side, kind="stable")
     start = np.searchsorted(side[order], np.arange(n_cells + 1))
-    rng = np.random.default_rng(0)
-    picks, weights = [], []
-    for k in range(n_cells):
+    picks, weights = [np.zeros(0, dtype=np.int64)], [np.zeros(0)]
+    for k in range(1, n_cells):
         mine = order[start[k]:start[k + 1]]
         if len(mine) <= CELL_PROBES:
             picks.append(mine)
             weights.append(weight[mine])
         else:
-            p = weight[mine] / weight[mine].sum() if weight[mine].sum() > 0 else None
-            picks.append(np.sort(rng.choice(mine, CELL_PROBES, replace=False, p=p)))
+            key = np.log(_position_hash(probes[mine])) / np.maximum(weight[mine], np.finfo(float).tiny)
+            picks.append(np.sort(mine[np.argpartition(-key, CELL_PROBES)[:CELL_PROBES]]))
             weights.append(np.ones(CELL_PROBES))
     return np.concatenate(picks), np.concatenate(weights)
+
+
+def _position_hash(points: np.ndarray) -> np.ndarray:
+    """(n,) floats in (0, 1), a function of each point's coordinates alone (splitmix64 of their bits)."""
+    bits = np.ascontiguousarray(points, dtype=np.float64).view(np.uint64)
+    with np.errstate(over="ignore"):
+        h = bits[:, 0] ^ (bits[:, 1] * np.uint64(0x9E3779B97F4A7C15)) ^ (bits[:, 2] * np.uint64(0xC2B2AE3D27D4EB4F))
+        h = (h ^ (h >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        h = (h ^ (h >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        h ^= h >> np.uint64(31)
+    return ((h >> np.uint64(11)).astype(np.float64) + 0.5) / 2.0**53
 
 
 def _cell_inside(w: np.ndarray, side: np.ndarray, weight: np.ndarray, n_cells: int) -> np.ndarray:
@@ -140,12 +152,11 @@ def _cell_inside(w: np.ndarray, side: np.ndarray, weight: np.ndarray, n_cells: i
     s, ws, aw = side[order], np.abs(w)[order], weight[order]
     start = np.searchsorted(s, np.arange(n_cells))
     end = np.searchsorted(s, np.arange(n_cells), side="right")
-    cum = np.cumsum(aw)
     inside = np.zeros(n_cells, dtype=bool)
     for k in np.nonzero(end > start)[0]:
-        base = cum[start[k] - 1] if start[k] else 0.0
-        half = base + (cum[end[k] - 1] - base) / 2.0
-        inside[k] = ws[min(int(np.searchsorted(cum, half, side="left")), end[k] - 1)] >= INSIDE
+        # each cell's own running sum: one over all cells loses a small cell's areas against the large ones before it
+        cum = np.cumsum(aw[start[k]:end[k]])
+        inside[k] = ws[start[k] + min(int(np.searchsorted(cum, cum[-1] / 2.0, side="left")), end[k] - start[k] - 1)] >= INSIDE
     inside[0] = False  # the unbounded cell
     return inside
 

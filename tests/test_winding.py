@@ -258,3 +258,28 @@ def test_remeshing_the_crossing_faces_alone_gives_the_arrangement_of_all(name) -
 
     assert triangles(vv, ff) == triangles(v2, f2)
     assert (n_cells2, pairs2) == (n_cells, len(pairs)) and np.array_equal(np.sort(birth2), np.sort(birth))
+
+
+def test_a_small_cell_after_a_large_one_is_labelled_by_its_own_probes() -> None:
+    """A cell of tiny faces whose probes all read winding number 1, after a cell of large faces reading 0: it is
+    solid (one running sum over all cells used to lose its areas against the large cell's and read that cell)."""
+    from printprep.winding import _cell_inside
+
+    side = np.array([1, 1, 1, 2, 2, 2])
+    w = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+    weight = np.array([1e6, 1e6, 1e6, 1e-12, 1e-12, 1e-12])
+    assert list(_cell_inside(w, side, weight, 3)) == [False, False, True]
+
+
+def test_the_probes_read_do_not_depend_on_the_order_of_the_faces() -> None:
+    """Above CELL_PROBES a cell's probes are drawn by a hash of their positions: the same probes, in any order."""
+    from printprep.winding import CELL_PROBES, _sample
+
+    rng = np.random.default_rng(1)
+    n = 3 * CELL_PROBES
+    probes, weight, side = rng.random((n, 3)), rng.random(n), np.ones(n, dtype=np.int64)
+    pick, _ = _sample(side, weight, probes, 2)
+    shuffle = rng.permutation(n)
+    again, _ = _sample(side[shuffle], weight[shuffle], probes[shuffle], 2)
+    assert len(pick) == CELL_PROBES
+    assert sorted(map(tuple, probes[pick])) == sorted(map(tuple, probes[shuffle][again]))
