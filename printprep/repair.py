@@ -33,6 +33,7 @@ import numpy as np
 from printprep import backend
 from printprep.errors import BackendError, InputError, NotPrintable
 from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
+from printprep.settle import APART, settle
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
 __all__ = ["RepairStep", "RepairReport", "repair", "orient_outward"]
@@ -46,7 +47,6 @@ KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part t
 REFILL_RINGS = (0, 1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, fewest first
 REFILL_MAX_VOLUME = 0.005  # relative volume change a refill may make
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
-APART_NOTE = "1e-6 of the diagonal"  # printprep.settle.APART, as the report says it
 CHECKED = "_validation"  # a step's changes may carry the validation of its result under this key (taken out, not reported)
 
 
@@ -243,7 +243,6 @@ def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, An
     """The winding solid of ``mesh`` with its counts (and the volumes before and after), or None when CGAL
     refuses the faces, when there is nothing the arrangement resolves (no crossing pair; with
     ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant."""
-    from printprep.settle import settle
     from printprep.winding import winding_solid
 
     try:
@@ -272,7 +271,7 @@ def _settled_note(changes: dict[str, Any]) -> str:
     if (done := changes.get("settled")) is None:
         return ""
     return (f"; what rounding the arrangement left settled ({done['how']}: {done['vertices_split']:,} vertices split where the solid "
-            f"touched itself, {done['vertices_moved_apart']:,} copies moved {APART_NOTE} apart)")
+            f"touched itself, {done['vertices_moved_apart']:,} copies moved {APART:g} of the diagonal apart)")
 
 
 def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:

@@ -72,9 +72,8 @@ def _probes(vertices: np.ndarray, faces: np.ndarray, eps: float) -> tuple[np.nda
 def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     """The boundary of the region ``mesh`` winds around (see the module docstring).
 
-    Returns the new mesh (faces oriented outward; it may still touch itself along an edge or at
-    a point, which the repair ladder's manifold step handles, and may hold slivers the clean step
-    removes) and the counts: ``crossing_pairs``, ``faces_split`` (input faces cut along an
+    Returns the new mesh (faces oriented outward; rounded to doubles, it may touch itself along an
+    edge or at a point and hold slivers, which ``printprep.settle`` takes out) and the counts: ``crossing_pairs``, ``faces_split`` (input faces cut along an
     intersection), ``faces_removed_inner`` (pieces of faces inside the solid), ``openings_closed``,
     ``fan_faces_kept``, ``cells``, ``solid_cells``, ``faces_before``, ``faces_after``."""
     import igl
