@@ -125,7 +125,8 @@ def _sample(side: np.ndarray, weight: np.ndarray, probes: np.ndarray, n_cells: i
             picks.append(mine)
             weights.append(weight[mine])
         else:
-            key = np.log(_position_hash(probes[mine])) / np.maximum(weight[mine], np.finfo(float).tiny)
+            with np.errstate(divide="ignore", over="ignore"):  # a face of no area: key -inf, drawn last
+                key = np.log(_position_hash(probes[mine])) / weight[mine]
             picks.append(np.sort(mine[np.argpartition(-key, CELL_PROBES)[:CELL_PROBES]]))
             weights.append(np.ones(CELL_PROBES))
     return np.concatenate(picks), np.concatenate(weights)

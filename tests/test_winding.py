@@ -272,13 +272,20 @@ def test_a_small_cell_after_a_large_one_is_labelled_by_its_own_probes() -> None:
 
 
 def test_the_probes_read_do_not_depend_on_the_order_of_the_faces() -> None:
-    """Above CELL_PROBES a cell's probes are drawn by a hash of their positions: the same probes, in any order."""
+    """Above CELL_PROBES a cell's probes are drawn by a hash of their positions: the same probes, in any order;
+    beside faces of no area none, and without a warning."""
+    import warnings
+
     from printprep.winding import CELL_PROBES, _sample
 
     rng = np.random.default_rng(1)
     n = 3 * CELL_PROBES
     probes, weight, side = rng.random((n, 3)), rng.random(n), np.ones(n, dtype=np.int64)
-    pick, _ = _sample(side, weight, probes, 2)
+    weight[:50] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pick, _ = _sample(side, weight, probes, 2)
+    assert pick.min() >= 50
     shuffle = rng.permutation(n)
     again, _ = _sample(side[shuffle], weight[shuffle], probes[shuffle], 2)
     assert len(pick) == CELL_PROBES
