@@ -311,10 +311,9 @@ def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     # part with 460 crossing took 1.1-1.5 s): the rest keep their vertices, the same arrangement face for face
     # (checked on the six self-intersecting files of ../shared/data and a generated 51k-face part).
     _, first, index = np.unique(v, axis=0, return_index=True, return_inverse=True)  # exact duplicates merged, as stitching does
-    keep = np.sort(first)
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))
-    v, f = v[keep], rank[index.ravel()][f]  # the input's order kept
+    v, f = v[np.sort(first)], rank[index.ravel()][f]  # in the input's order
     pairs = cgal.remesh_self_intersections(v, f, detect_only=True)[2]
     near = np.zeros(len(v), dtype=bool)
     near[f[np.unique(pairs.ravel())].ravel()] = True

@@ -73,9 +73,10 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     """The boundary of the region ``mesh`` winds around (see the module docstring).
 
     Returns the new mesh (faces oriented outward; rounded to doubles, it may touch itself along an
-    edge or at a point and hold slivers, which ``printprep.settle`` takes out) and the counts: ``crossing_pairs``, ``faces_split`` (input faces cut along an
-    intersection), ``faces_removed_inner`` (pieces of faces inside the solid), ``openings_closed``,
-    ``fan_faces_kept``, ``cells``, ``solid_cells``, ``faces_before``, ``faces_after``."""
+    edge or at a point and hold slivers, which ``printprep.settle`` takes out) and the counts:
+    ``crossing_pairs``, ``faces_split`` (input faces cut along an intersection), ``faces_removed_inner``
+    (pieces of faces inside the solid), ``openings_closed``, ``fan_faces_kept``, ``cells``,
+    ``solid_cells``, ``faces_before``, ``faces_after``."""
     import igl
 
     solid_faces = mesh.faces[face_areas(mesh.vertices, mesh.faces) > 0]  # CGAL refuses collinear faces
