@@ -27,6 +27,7 @@ settle by the collapses alone, every face away from the crossings kept.
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any
 
 import numpy as np
@@ -99,7 +100,8 @@ def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation]
 
 
 def _key(mesh: Mesh) -> bytes:
-    return mesh.vertices.tobytes() + mesh.faces.tobytes()
+    """A digest of the mesh's arrays: a result already validated is not validated again."""
+    return hashlib.blake2b(mesh.vertices.tobytes() + mesh.faces.tobytes(), digest_size=16).digest()
 
 
 def _regions(faces: np.ndarray, trouble: np.ndarray) -> list[tuple[int, np.ndarray]]:
