@@ -67,7 +67,8 @@ def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation]
               "trouble_vertices": int(trouble.sum())}
     sliver_area, sliver_edge = DEGENERATE_AREA * solid.diagonal**2, SLIVER * solid.diagonal
     tried: set[bytes] = set()  # a wider region that changes nothing is not validated again
-    for rings, region in _regions(split.faces, trouble):
+    regions = _regions(split.faces, trouble)
+    for rings, region in regions:
         collapsed, n = _collapse_slivers(split, region, sliver_area, sliver_edge)
         out, apart = _move_apart(collapsed, APART * solid.diagonal)
         if (key := _key(out)) in tried:
@@ -84,7 +85,7 @@ def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation]
     dist, nearest = cKDTree(split.vertices).query(rounded.vertices)
     only_rounded = dist <= 4 * np.finfo(np.float32).eps * float(np.abs(split.vertices).max())
     everywhere: list[tuple[int | str, np.ndarray]] = [("all", np.ones(len(split.vertices), dtype=bool))]
-    for reach, region in [*_regions(split.faces, trouble), *everywhere]:
+    for reach, region in [*regions, *everywhere]:
         back = only_rounded & ~region[nearest]
         v = rounded.vertices.copy()
         v[back] = split.vertices[nearest[back]]
