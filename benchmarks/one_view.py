@@ -1,5 +1,4 @@
-"""One-view scans closed across their opening (``--base``, the MCA's sealed solid) and made a shell
-(``--shell T``), scored.
+"""One-view scans made a relief with a flat back (``--base``) and a shell (``--shell T``), scored.
 
     .venv/bin/python benchmarks/one_view.py                       # every case (a few minutes)
     .venv/bin/python benchmarks/one_view.py --cases spot-side b9 --shell 2
@@ -33,7 +32,8 @@ sys.path.insert(0, str(ROOT))
 
 from printprep.io import read_cloud, read_mesh  # noqa: E402
 from printprep.mca import mesh_cloud  # noqa: E402
-from printprep.mca.one_view import make_shell  # noqa: E402
+from printprep.mca.one_view import make_relief, make_shell  # noqa: E402
+from printprep.mca.tuning import RELIEF_BACK_MM  # noqa: E402
 from printprep.validate import cloud_verdict  # noqa: E402
 
 MESHES = ROOT / "tests" / "data" / "meshes"
@@ -108,7 +108,7 @@ def main() -> None:
         for how in ("--base", f"--shell {args.shell:g}"):
             t = time.perf_counter()
             try:
-                out = make_shell(res, pts, args.shell) if how.startswith("--shell") else res
+                out = make_shell(res, pts, args.shell) if how.startswith("--shell") else make_relief(res, pts, RELIEF_BACK_MM) if res.stats.get("one_view") else res
             except Exception as exc:  # noqa: BLE001 - a row says what failed
                 print(f"| {case} | {len(pts)} | {how} | failed: {exc} |")
                 continue

@@ -19,8 +19,9 @@ from printprep.io import Cloud, check_complete, check_output_path, file_sha256, 
 from printprep.job import Job, JobResult, Progress
 from printprep.mca import MCAResult, mesh_cloud, prepare_points
 from printprep.mca.cleaning import clean_points
-from printprep.mca.one_view import check_shell, make_shell
+from printprep.mca.one_view import check_shell, make_relief, make_shell, wants_relief
 from printprep.mca.smoothing import smoothed
+from printprep.mca.tuning import RELIEF_BACK_MM
 from printprep.mesh import Mesh
 from printprep.printer import measure_walls, printer_checks
 from printprep.repair import repair
@@ -48,11 +49,14 @@ def load_part(
     cleaning: dict[str, Any] | None = None,
     smooth: bool | None = False,
     shell: float | None = None,
+    base: float | None = None,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
     ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud. ``smooth``: smooth a
     cloud's points first (None: if it reads as noisy, ``mca.smoothing.wants_smoothing``). ``shell``: a cloud's
-    solid made a shell this thick (mm) behind its scanned surface (``mca.one_view.make_shell``)."""
+    solid made a shell this thick (mm) behind its scanned surface (``mca.one_view.make_shell``); ``base``: a
+    cloud scanned from one side made a relief with a flat back this far (mm) behind its deepest point
+    (``mca.one_view.make_relief``)."""
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale {scale:g} must be a positive number")
     factor = to_mm_factor(units) * scale
@@ -82,9 +86,15 @@ def load_part(
         if shell is not None:
             if progress:
                 progress(f"making a shell {shell:g} mm thick behind the scanned surface")
-            mca = make_shell(mca, points, shell / factor)
+            mca = make_shell(mca, points, shell / factor, factor)
             info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
             info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
+        elif base is not None and wants_relief(mca.stats):
+            if progress:
+                progress("closing the scan with walls to a flat back")
+            mca = make_relief(mca, points, base / factor, factor)
+            made = mca.stats["relief"]
+            info["relief"] = {**made, "back": made["back"] * factor, "jittered": [made["jittered"][0], made["jittered"][1] * factor]}
         timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
         mesh = mca.mesh
     assert mesh is not None
@@ -109,6 +119,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
         accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth, shell=job.shell,
+        base=max(RELIEF_BACK_MM, job.profile.min_wall_mm) if job.base else None,
     )
     info["sha256"] = job.input_sha256 or file_sha256(job.input)
     if job.shown_as:
@@ -241,6 +252,7 @@ def sidecar(result: JobResult) -> dict[str, Any]:
         "smoothing": result.input_info.get("smoothing"),
         "simplification": result.input_info.get("simplification"),
         "shell": result.input_info.get("shell"),
+        "relief": result.input_info.get("relief"),
         "source": {"file": Path(result.input_info["file"]).name, "sha256": result.input_info.get("sha256")},
         "printprep": __version__,
     }

@@ -141,6 +141,65 @@ def test_a_one_view_scan_is_refused_without_base_and_closed_with_it(runner, tmp_
     assert point_mesh_distance(part, pts).max() < 0.005 * tm.scale
 
 
+@pytest.mark.parametrize(("name", "units"), [("cgal_b9_training.ply", "mm"), ("pcl_milk.pcd", "m")])
+def test_a_real_one_view_scan_becomes_a_relief_with_a_flat_back(runner, tmp_path, name: str, units: str) -> None:
+    """Real scans from one side (CGAL's b9, PCL's milk carton, whose minimum-cut closure was a lid across the
+    carton burying 10k of its points): with --base, one printable shell through every scanned point, whose
+    faces beside the scanned sheet are walls along the view and one flat back behind the deepest point."""
+    cloud = CLOUDS / name
+    out = tmp_path / "relief.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out, "--units", units, "--base")
+    assert result.exit_code == 0, result.output
+    assert "printable yes" in result.output and "relief    seen along" in result.output
+    part = read_mesh(out)[0]
+    val = validate(part)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert part.to_manifold()[1] == "NoError"
+    pts = read_cloud(cloud).points * (1000.0 if units == "m" else 1.0)
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    line = next(x for x in result.output.splitlines() if x.startswith("relief"))
+    view = np.array([float(c) for c in line.split("(")[1].split(")")[0].split(",")])
+    tm = part.to_trimesh()
+    facing = tm.face_normals @ view
+    height = tm.vertices @ view
+    deepest = float((pts @ view).min())
+    back = (height[tm.faces] < deepest - 0.5).all(axis=1)
+    assert np.ptp(height[np.unique(tm.faces[back])]) < 1e-3 * diag  # flat (every vertex moved up to 1e-6 of the diagonal, a few up to 1e-4)
+    assert height[tm.faces[back]].max() == pytest.approx(deepest - 1.0, abs=1e-3 * diag)  # 1 mm behind the deepest point
+    scanned = np.unique(cKDTree(tm.vertices).query(pts)[1])
+    sheet = np.isin(tm.faces, scanned).all(axis=1)
+    assert (facing[sheet] > 0).all()  # a height field along the view
+    footprint = float((tm.area_faces[sheet] * facing[sheet]).sum())
+    assert float(-(tm.area_faces[back] * facing[back]).sum()) == pytest.approx(footprint, rel=1e-3)  # the back spans the sheet's footprint
+    walls = ~sheet & ~back
+    assert float((tm.area_faces[walls] * np.abs(facing[walls])).sum()) < 1e-3 * footprint  # the rest are walls along the view
+
+
+def test_a_view_from_above_is_a_relief_through_every_point() -> None:
+    """Spot seen from above at an angle: the view whose closure by the minimum cut buried 481-874 points;
+    the relief holds every one, is printable, and its sheet is a height field (no face of it turns away)."""
+    from printprep.mca.one_view import make_relief
+
+    tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
+    tm.apply_scale(100.0 / tm.extents.max())
+    direction = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+    pts = _one_view(tm, 40_000, direction)
+    pts = pts + np.random.default_rng(5).normal(0, 0.0002 * tm.scale, pts.shape)
+    res = mesh_cloud(pts)
+    assert res.stats["one_view"]
+    out = make_relief(res, pts, 1.0)
+    val = validate(out.mesh)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert point_mesh_distance(out.mesh, pts).max() < 0.005 * tm.scale
+    made = out.stats["relief"]
+    view = np.array(made["direction"])
+    assert view @ direction > 0.9  # the direction the sheet faces is the camera's, found from the scan
+    v, f = out.mesh.vertices, out.mesh.faces[: made["sheet_faces"]]
+    assert (np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]) @ view > 0).all()
+    assert scan_check(out.stats["fidelity"]).passed and out.stats["fidelity"]["unscanned_share"] > 0.3
+
+
 def _view_cloud(shape: str) -> tuple[trimesh.Trimesh, np.ndarray, np.ndarray]:
     """(true mesh, the cloud a camera along the direction sees, the direction)."""
     if shape.startswith("spot"):

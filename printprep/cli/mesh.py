@@ -32,8 +32,9 @@ from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mes
 from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.cleaning import clean_points
 from printprep.mca.delaunay import ENGINE_NAMES
-from printprep.mca.one_view import check_shell, make_shell
+from printprep.mca.one_view import check_shell, make_relief, make_shell, wants_relief
 from printprep.mca.smoothing import smoothed
+from printprep.mca.tuning import RELIEF_BACK_MM
 from printprep.mesh import Mesh
 from printprep.simplify import patch_note, simplify
 from printprep.units import to_mm_factor
@@ -101,7 +102,10 @@ def mesh(
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         if shell is not None:
             status(f"making a shell {shell:g} mm thick behind the scanned surface")
-            res = make_shell(res, points, shell / factor)
+            res = make_shell(res, points, shell / factor, factor)
+        elif base and wants_relief(res.stats):
+            status("closing the scan with walls to a flat back")
+            res = make_relief(res, points, RELIEF_BACK_MM / factor, factor)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
         simplified: dict = {}
         if tolerance is not None or max_faces is not None:
@@ -142,6 +146,12 @@ def mesh(
         out.print(f"shell     {shell:g} mm behind the scanned surface: measured {th['median']:.3g} mm (5-95%: {th['p5']:.3g}-{th['p95']:.3g} mm; "
                   f"thinner where the solid itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped"
                   + (f"; crossing faces resolved by the repair ladder ({', '.join(sh['repaired'])})" if sh["repaired"] else ""))
+    if "relief" in res.stats:
+        rl = res.stats["relief"]
+        out.print(f"relief    seen along ({', '.join(f'{c:.3f}' for c in rl['direction'])}): walls from the scan's rim to a flat back "
+                  f"{rl['back'] * factor:.3g} mm behind its deepest point; footprint carved at {rl['footprint_radius']:g} spacings, "
+                  f"{rl['points_left_out']} points left out of it" + (f"; {rl['jittered'][0]} vertices moved up to {rl['jittered'][1] * factor:.2g} mm "
+                  "along the view (exactly coplanar facets, which PyMeshLab's float test misreads)" if rl["jittered"][0] else ""))
     if smoothing["done"]:
         out.print(f"smoothed  noise {smoothing['noise'] * factor:.3g} mm; points moved {smoothing['moved_mean'] * factor:.3g} mm on average, "
                   f"at most {smoothing['moved_max'] * factor:.3g} mm")

@@ -15,6 +15,17 @@ exact arrangement) when that makes the shell printable. The thickness is measure
 The sheet is the solid's surface less the largest patch of faces that span what was not scanned
 (``fidelity.wide_faces``): the closure across the opening. Narrower bridged gaps inside the sheet stay in
 it, so they are thickened too.
+
+A cloud that the solid found scanned from one side (``stats["one_view"]``) is first made a relief
+(``make_relief``, ``--base``): the minimum cut's closure of such a cloud is a lid across its concavities
+that buries scanned points (the Stanford range scans, the milk carton), so the relief is built from the
+points themselves, seen along the view: the direction the scanned sheet faces (its vector area, which only
+its rim decides: the normal of the plane fitted to the opening). The points are triangulated in the plane
+across the view (Delaunay, 2D), the footprint carved from outside through wide triangles, and each point
+lifted back to its place: the sheet is a height field over the footprint, so it cannot cross itself, and
+every scanned point in the footprint is a vertex of it. Walls go straight back from the footprint's rim to
+a flat back behind the deepest point, triangulated as the footprint is. The shell of such a cloud is made
+from the relief and its sheet.
 """
 
 from __future__ import annotations
@@ -26,16 +37,25 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import Delaunay
 
 from printprep.errors import BackendError, InputError
 from printprep.mca.fidelity import fidelity, wide_faces
-from printprep.mca.tuning import OPENING_SHARE, SHELL_CELL, SHELL_MAX_CELLS
+from printprep.mca.tuning import (
+    FIDELITY_MAX_SHARE,
+    OPENING_SHARE,
+    RELIEF_JITTER,
+    RELIEF_LEFT_OUT,
+    RELIEF_OUTSIDE,
+    SHELL_CELL,
+    SHELL_MAX_CELLS,
+)
 from printprep.mesh import Mesh, face_areas
 
 if TYPE_CHECKING:
     from printprep.mca.algorithm import MCAResult
 
-__all__ = ["make_shell", "check_shell", "scanned_sheet", "thicken", "has_opening", "MIN_BODY", "SLIVER"]
+__all__ = ["make_shell", "make_relief", "wants_relief", "relief", "check_shell", "scanned_sheet", "thicken", "has_opening", "MIN_BODY", "SLIVER"]
 
 MIN_BODY = 0.01  # x the largest body's volume: smaller bodies of the shell are crumbs, dropped
 SLIVER = 1e-5  # x the diagonal: a face of a boolean's output with no edge longer than this is collapsed
@@ -55,7 +75,7 @@ def check_shell(shell_mm: float | None, *, base: bool = False, min_wall_mm: floa
                          f"give at least --shell {min_wall_mm:g}")
 
 
-def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResult:
+def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit: float = 1.0) -> MCAResult:
     """``res`` with its solid made a shell ``thickness`` thick (cloud units) behind its scanned sheet;
     ``stats["shell"]`` says what was done and measured, ``stats["fidelity"]`` is measured on the shell."""
     if res.planar or not res.solid_rule:
@@ -65,12 +85,166 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResul
         raise InputError("--shell: the cloud has no unscanned opening (it was scanned all round), so a shell would be a hollow "
                          "part with a sealed cavity; mesh it without --shell")
     t = time.perf_counter()
-    sheet = scanned_sheet(res.mesh, res.spacing)
-    mesh, done = thicken(res.mesh, sheet, thickness)
+    if wants_relief(res.stats):  # thickened behind the relief's sheet, not the cut's lid (a back a shell deeper)
+        solid, made = relief(points, view_direction(res.mesh, res.spacing), res.spacing, 1.5 * thickness, mm_per_unit=mm_per_unit)
+        sheet = Mesh(solid.vertices, solid.faces[: made["sheet_faces"]], solid.name)
+    else:
+        solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
+    mesh, done = thicken(solid, sheet, thickness)
     stats = {**res.stats, "shell": done, "fidelity": fidelity(points, res.spacing, mesh, np.zeros(0, np.int64))}
     warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
     return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
                                timings={**res.timings, "shell": time.perf_counter() - t})
+
+
+def wants_relief(stats: dict[str, Any]) -> bool:
+    """Whether ``--base`` makes the solid of these ``MCAResult.stats`` a relief: a cloud scanned from one side,
+    or one whose solid does not keep to its scan (no alpha sealed it: the milk carton's hull buries 10,587 of
+    its 13,704 points). A cloud scanned all round but its base keeps the minimum cut's cap across the base."""
+    fid = stats.get("fidelity")
+    return bool(stats.get("one_view")) or (fid is not None and fid["points_off"] > FIDELITY_MAX_SHARE * max(fid["points"], 1))
+
+
+def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: float = 1.0) -> MCAResult:
+    """``res`` with its solid, of a cloud scanned from one side, made a relief with a flat back ``back``
+    behind the deepest scanned point (cloud units; ``mm_per_unit``: the scale it is written at);
+    ``stats["relief"]`` says what was done, ``stats["fidelity"]`` is measured on the relief (what spans the
+    unscanned: its walls and back)."""
+    if res.planar or not res.solid_rule:
+        raise InputError("--base closes a 3D solid (alpha auto or --solid), not "
+                         + ("a planar cloud (use --thickness)" if res.planar else "the paper's surface"))
+    t = time.perf_counter()
+    mesh, made = relief(points, view_direction(res.mesh, res.spacing), res.spacing, back, mm_per_unit=mm_per_unit, name=res.mesh.name)
+    fid = fidelity(points, res.spacing, mesh, made.pop("vertices_of"))
+    area = face_areas(mesh.vertices, mesh.faces)
+    closed = float(area[made["sheet_faces"]:].sum())
+    fid.update(unscanned_area=closed, unscanned_share=closed / float(area.sum()))
+    stats = {**res.stats, "relief": made, "fidelity": fid}
+    warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
+    return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
+                               timings={**res.timings, "relief": time.perf_counter() - t})
+
+
+def view_direction(solid: Mesh, spacing: float) -> np.ndarray:
+    """(3,) the unit direction the scanned sheet of ``solid`` faces: its vector area (the sum of its faces'
+    area-weighted outward normals), which only its rim decides: the normal of the plane fitted to the opening."""
+    sheet = scanned_sheet(solid, spacing)
+    v, f = sheet.vertices, sheet.faces
+    total = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]).sum(axis=0)
+    norm = float(np.linalg.norm(total))
+    if not norm > 0:
+        raise InputError("--base: the scanned surface faces no direction (it is closed); mesh it without --base")
+    return np.asarray(total / norm)
+
+
+def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: float, *, mm_per_unit: float = 1.0,
+           name: str = "") -> tuple[Mesh, dict[str, Any]]:
+    """The relief of ``points`` (n, 3) seen along ``direction``: the sheet through the points over their
+    footprint, walls from its rim straight back, a flat back ``back`` behind the deepest point. The faces
+    are the sheet's first (``["sheet_faces"]`` of them), then the walls and the back. Returns (closed mesh,
+    {"direction", "back", "footprint_radius" (spacings), "points_left_out", "jittered": (vertices, the
+    largest move), "sheet_faces", "vertices_of": the points that are vertices, for ``fidelity``})."""
+    n = np.asarray(direction, dtype=np.float64)
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    uv = np.c_[points @ a, points @ np.cross(n, a)]
+    tri = Delaunay(uv)
+    radius = _circumradius(uv[tri.simplices])
+    for multiple in RELIEF_OUTSIDE:  # the narrowest carving that keeps (nearly) every point in one piece
+        sheet = _footprint(tri, radius > multiple * spacing, len(points))
+        left_out = len(points) - len(np.unique(sheet))
+        if left_out <= RELIEF_LEFT_OUT * len(points):
+            break
+    d1, d2 = uv[sheet[:, 1]] - uv[sheet[:, 0]], uv[sheet[:, 2]] - uv[sheet[:, 0]]
+    sheet = np.where((d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] > 0)[:, None], sheet, sheet[:, ::-1])  # facing the view
+    used = np.unique(sheet)
+    copy = np.full(len(points), -1, dtype=np.int64)
+    copy[used] = len(points) + np.arange(len(used))
+    height = points @ n
+    floor = float(height.min()) - back
+    vertices = np.vstack([points, points[used] + (floor - height[used])[:, None] * n])
+    rim = _border(sheet)
+    walls = np.vstack([np.c_[rim[:, 1], rim[:, 0], copy[rim[:, 0]]], np.c_[rim[:, 1], copy[rim[:, 0]], copy[rim[:, 1]]]])
+    faces = np.vstack([sheet, walls, copy[sheet][:, ::-1]])
+    keep, faces = np.unique(faces, return_inverse=True)
+    mesh, jittered = _unflag(Mesh(vertices[keep], faces.reshape(-1, 3).astype(np.int64), name), mm_per_unit)
+    return mesh, {"direction": n.tolist(), "back": back, "footprint_radius": multiple, "points_left_out": left_out,
+                  "jittered": jittered, "sheet_faces": len(sheet), "vertices_of": used}
+
+
+def _circumradius(tri: np.ndarray) -> np.ndarray:
+    """(m,) the circumradius of each 2D triangle (m, 3, 2); inf for a flat one."""
+    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
+    d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = a * b * c / (4.0 * area)
+    return np.where(area > 0, r, np.inf)
+
+
+def _footprint(tri: Any, wide: np.ndarray, n_points: int) -> np.ndarray:
+    """(k, 3) the Delaunay triangles of the footprint: all but those reached from the hull through ``wide``
+    ones, with a carved triangle given back where it joins a point to the rim and round a vertex where the
+    footprint would meet itself in a point (so its rim is simple closed curves), its largest edge-connected
+    piece."""
+    s, near = tri.simplices, tri.neighbors
+    out = np.zeros(len(s), bool)
+    front = np.flatnonzero(wide & (near == -1).any(axis=1))
+    out[front] = True
+    while len(front):
+        step = np.unique(near[front].ravel())
+        step = step[step >= 0]
+        front = step[wide[step] & ~out[step]]
+        out[front] = True
+    for _ in range(2):  # a point the carving left beside the rim joins it through the carved triangle between them
+        orphan = np.ones(n_points, bool)
+        orphan[s[~out]] = False
+        beside = out & orphan[s].any(axis=1) & (~out[near] & (near >= 0)).any(axis=1)
+        if not beside.any():
+            break
+        out[beside] = False
+    while True:
+        rim = _border(s[~out])
+        pinched = np.flatnonzero(np.bincount(rim[:, 0], minlength=n_points) > 1)
+        if len(pinched) == 0:
+            break
+        out[out & np.isin(s, pinched).any(axis=1)] = False
+    kept = s[~out]
+    label = _components(kept, np.ones(len(kept), bool))
+    return kept[label == np.argmax(np.bincount(label))]
+
+
+def _border(faces: np.ndarray) -> np.ndarray:
+    """(k, 2) the edges used by one face only, as that face runs them."""
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    _, inverse, count = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return edges[count[inverse.ravel()] == 1]
+
+
+def _unflag(mesh: Mesh, mm_per_unit: float) -> tuple[Mesh, tuple[int, float]]:
+    """``mesh`` with its vertices moved by a random amount up to RELIEF_JITTER[0] x the diagonal, then those
+    of the faces PyMeshLab's self-intersection test still flags by up to each further multiple in turn,
+    until it flags none: its float test, whose tolerances are absolute (so it runs on the mesh in mm, as it
+    will be checked and written), misreads exactly coplanar facets (a faceted model's samples, a range scan's
+    flat sides, the flat back, walls along a straight rim), where no faces cross. (mesh, (vertices moved
+    beyond the first amount, the largest move))."""
+    from printprep import backend
+
+    rng = np.random.default_rng(0)
+    at = np.arange(len(mesh.vertices))
+    v = mesh.vertices.copy()
+    moved = np.zeros(len(v), bool)
+    largest = 0.0
+    for share in RELIEF_JITTER:
+        largest = share * mesh.diagonal
+        v[at] += rng.uniform(-largest, largest, (len(at), 3))
+        if share != RELIEF_JITTER[0]:
+            moved[at] = True
+        flagged = backend.checks(Mesh(v * mm_per_unit, mesh.faces))[1]
+        if flagged is None or not flagged.any():
+            break
+        at = np.unique(mesh.faces[flagged])
+    return Mesh(v, mesh.faces, mesh.name), (int(moved.sum()), largest)
 
 
 def scanned_sheet(mesh: Mesh, spacing: float) -> Mesh:

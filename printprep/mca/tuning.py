@@ -13,6 +13,7 @@ __all__ = [
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS",
+    "RELIEF_OUTSIDE", "RELIEF_LEFT_OUT", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -83,6 +84,21 @@ OPENING_SHARE = 0.01
 # Spot from the side, 100 mm, T = 2 mm: cell T/2: thickness p5-p95 1.96-2.06, 0.5 s; T/4: 1.99-2.02, 4.8 s
 SHELL_CELL = 1 / 3
 SHELL_MAX_CELLS = 3e6
+
+# -- clouds scanned from one side made a relief with a flat back (one_view.py, --base) ------------------
+# the footprint is carved from outside through triangles (in the view's plane) whose circumradius exceeds
+# these multiples of the spacing, the first that leaves at most RELIEF_LEFT_OUT of the points out of its
+# largest piece: 3 for Spot, the torus and the Stanford bunny seen from one side, b9, bun090 and the milk
+# carton; 6 for bun000, whose ear the range scan saw apart from the head
+RELIEF_OUTSIDE = (3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 64.0)
+RELIEF_LEFT_OUT = 0.005
+RELIEF_BACK_MM = 1.0  # the flat back lies this far behind the deepest scanned point (mm; run: the profile's minimum wall if thicker)
+# every vertex is moved along the view by a random amount up to the first of these multiples of the
+# diagonal, then those of faces PyMeshLab's float test still flags by up to the next, and so on: its test
+# misreads exactly coplanar facets (a faceted model's samples, a range scan's flat sides, the flat back),
+# where CGAL's exact test finds no crossing. Spot from above: 1 round; the milk carton (coordinates of
+# 800 mm): 2
+RELIEF_JITTER = (1e-6, 1e-5, 1e-4)
 
 # -- the 2-manifold repair (manifold_repair.py) --------------------------------------------------------
 LATE_ROUND = 30  # rounds of cheapest-side fixes before carving only (an end for fixes that undo each other)

@@ -133,8 +133,8 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
                              ("spectrum max", mm["spectrum"]["max"]), ("point spacing (median)", mm["spacing"]), ("points", mm["points"]),
                              ("tetrahedra / triangles", mm["simplices"]), ("Delaunay by", mm["delaunay"])] + [(f"time {k} (s)", val) for k, val in mm["timings_s"].items()]))
     i = r["input"]
-    sm, simp, shell = i.get("smoothing") or {}, i.get("simplification") or {}, i.get("shell") or {}
-    if sm or simp or shell:
+    sm, simp, shell, relief = i.get("smoothing") or {}, i.get("simplification") or {}, i.get("shell") or {}, i.get("relief") or {}
+    if sm or simp or shell or relief:
         from printprep.simplify import patch_note
 
         finish: list[tuple[str, Any]] = []
@@ -143,6 +143,9 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
             finish.append(("shell", f"{_num(shell['thickness'])} mm behind the scanned surface; measured {_num(th['median'])} mm "
                                     f"(5-95%: {_num(th['p5'])}-{_num(th['p95'])} mm); {shell['cavities_filled']} cavities filled, "
                                     f"{shell['bodies_dropped']} crumbs dropped"))
+        if relief:
+            finish.append(("relief", f"seen along ({', '.join(f'{c:.3f}' for c in relief['direction'])}): walls from the scan's rim to a flat back "
+                                     f"{_num(relief['back'])} mm behind its deepest point; {relief['points_left_out']} points left out of the footprint"))
         if sm:
             finish.append(("smoothed", f"yes: noise {_num(sm['noise'])} mm; points moved {_num(sm['moved_mean'])} mm on average, "
                                      f"at most {_num(sm['moved_max'])} mm" if sm["done"] else f"no ({sm.get('why') or 'not asked'})"))
@@ -150,7 +153,7 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
             finish.append(("simplified", f"{simp['faces_before']} -> {simp['faces_after']} faces; the full-resolution surface is within "
                                        f"{_num(simp['deviation_max'])} mm of the written one (tolerance {_num(simp['tolerance'])} mm){patch_note(simp)}"
                          if simp["done"] else f"no ({simp['why']})"))
-        parts.append("<h2>Surface: shell, smoothing and simplification</h2>")
+        parts.append("<h2>Surface: relief or shell, smoothing and simplification</h2>")
         parts.append(_table(finish))
     parts.append("<h2>Input</h2>")
     parts.append(_table([(k, val) for k, val in i.items() if not isinstance(val, dict)] + [(f"thinning {k}", val) for k, val in (i.get("thinning") or {}).items()]))
