@@ -24,8 +24,10 @@ its rim decides: the normal of the plane fitted to the opening). The points are 
 across the view (Delaunay, 2D), the footprint carved from outside through wide triangles, and each point
 lifted back to its place: the sheet is a height field over the footprint, so it cannot cross itself, and
 every scanned point in the footprint is a vertex of it. Walls go straight back from the footprint's rim to
-a flat back behind the deepest point, triangulated as the footprint is. The shell of such a cloud is made
-from the relief and its sheet.
+a flat back behind the deepest point, triangulated as the footprint is. Where the cut's solid buries
+scanned points, the shell is made from the relief and its sheet less the faces that bridge a depth jump
+(curtains, wider than the sampling: ``wide_faces``); where it keeps them all (Spot from the side, a torus
+from 45 degrees), from the solid's sheet as before, which has no curtains.
 """
 
 from __future__ import annotations
@@ -44,13 +46,14 @@ from printprep.mca.fidelity import fidelity, wide_faces
 from printprep.mca.tuning import (
     FIDELITY_MAX_SHARE,
     OPENING_SHARE,
+    RELIEF_HOLE,
     RELIEF_JITTER,
     RELIEF_LEFT_OUT,
     RELIEF_OUTSIDE,
     SHELL_CELL,
     SHELL_MAX_CELLS,
 )
-from printprep.mesh import Mesh, face_areas
+from printprep.mesh import Mesh, drop_unreferenced, face_areas
 
 if TYPE_CHECKING:
     from printprep.mca.algorithm import MCAResult
@@ -85,9 +88,11 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit
         raise InputError("--shell: the cloud has no unscanned opening (it was scanned all round), so a shell would be a hollow "
                          "part with a sealed cavity; mesh it without --shell")
     t = time.perf_counter()
-    if wants_relief(res.stats):  # thickened behind the relief's sheet, not the cut's lid (a back a shell deeper)
+    if wants_relief(res.stats) and res.stats["fidelity"]["points_off"] > 0:  # the solid buries scanned points: thickened
+        # behind the relief's sheet instead (its back a shell and a half deeper), without its curtains across depth jumps
         solid, made = relief(points, view_direction(res.mesh, res.spacing), res.spacing, 1.5 * thickness, mm_per_unit=mm_per_unit)
         sheet = Mesh(solid.vertices, solid.faces[: made["sheet_faces"]], solid.name)
+        sheet = _scanned_faces(sheet, res.spacing)
     else:
         solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
     mesh, done = thicken(solid, sheet, thickness)
@@ -149,9 +154,9 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
     a /= np.linalg.norm(a)
     uv = np.c_[points @ a, points @ np.cross(n, a)]
     tri = Delaunay(uv)
-    radius = _circumradius(uv[tri.simplices])
+    radius, area = _circumradius(uv[tri.simplices])
     for multiple in RELIEF_OUTSIDE:  # the narrowest carving that keeps (nearly) every point in one piece
-        sheet = _footprint(tri, radius > multiple * spacing, len(points))
+        sheet = _footprint(tri, radius > multiple * spacing, area, np.pi * (RELIEF_HOLE * spacing) ** 2, len(points))
         left_out = len(points) - len(np.unique(sheet))
         if left_out <= RELIEF_LEFT_OUT * len(points):
             break
@@ -172,30 +177,32 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
                   "jittered": jittered, "sheet_faces": len(sheet), "vertices_of": used}
 
 
-def _circumradius(tri: np.ndarray) -> np.ndarray:
-    """(m,) the circumradius of each 2D triangle (m, 3, 2); inf for a flat one."""
+def _circumradius(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) the circumradius of each 2D triangle (m, 3, 2), inf for a flat one, and (m,) its area."""
     a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
     d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
     with np.errstate(divide="ignore", invalid="ignore"):
         r = a * b * c / (4.0 * area)
-    return np.where(area > 0, r, np.inf)
+    return np.where(area > 0, r, np.inf), area
 
 
-def _footprint(tri: Any, wide: np.ndarray, n_points: int) -> np.ndarray:
-    """(k, 3) the Delaunay triangles of the footprint: all but those reached from the hull through ``wide``
-    ones, with a carved triangle given back where it joins a point to the rim and round a vertex where the
+def _footprint(tri: Any, wide: np.ndarray, area: np.ndarray, hole_area: float, n_points: int) -> np.ndarray:
+    """(k, 3) the Delaunay triangles of the footprint: all but the ``wide`` ones connected to the hull or
+    to more than ``hole_area`` of wide ones (a hole the view sees through; smaller ones, a scan's dropouts,
+    are spanned), with a carved triangle given back where it joins a point to the rim and round a vertex where the
     footprint would meet itself in a point (so its rim is simple closed curves), its largest edge-connected
     piece."""
     s, near = tri.simplices, tri.neighbors
-    out = np.zeros(len(s), bool)
-    front = np.flatnonzero(wide & (near == -1).any(axis=1))
-    out[front] = True
-    while len(front):
-        step = np.unique(near[front].ravel())
-        step = step[step >= 0]
-        front = step[wide[step] & ~out[step]]
-        out[front] = True
+    m = len(s)
+    pairs = np.c_[np.repeat(np.arange(m), 3), near.ravel()]
+    pairs = pairs[(pairs[:, 1] >= 0) & wide[pairs[:, 0]] & wide[pairs[:, 1]]]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+    label = np.asarray(connected_components(graph, directed=False)[1])
+    held = np.bincount(label, weights=np.where(wide, area, 0.0), minlength=m)  # the area of each wide patch
+    outer = np.zeros(m, bool)
+    outer[label[wide & (near == -1).any(axis=1)]] = True  # reached from the hull
+    out = wide & (outer[label] | (held[label] > hole_area))
     for _ in range(2):  # a point the carving left beside the rim joins it through the carved triangle between them
         orphan = np.ones(n_points, bool)
         orphan[s[~out]] = False
@@ -269,6 +276,22 @@ def _components(faces: np.ndarray, member: np.ndarray) -> np.ndarray:
     same = (e[1:] == e[:-1]).all(axis=1) & member[o[1:]] & member[o[:-1]]
     graph = coo_matrix((np.ones(int(same.sum())), (o[:-1][same], o[1:][same])), shape=(m, m))
     return np.asarray(connected_components(graph, directed=False)[1])
+
+
+def _scanned_faces(sheet: Mesh, spacing: float) -> Mesh:
+    """The faces of a relief's ``sheet`` that were scanned: those wider than the sampling (``wide_faces``:
+    curtains across a depth jump, steep slivers where the view grazes the surface) dropped, and each point
+    that only such faces held given as a triangle a hundredth of a spacing across round it, so the shell's
+    offset keeps it. (With those faces kept, whole or split to the thickness, PyMeshLab's resampling took
+    over 16 GB for Spot from above; without them, 0.1 GB.)"""
+    wide = wide_faces(sheet, spacing)
+    alone = np.ones(len(sheet.vertices), bool)
+    alone[sheet.faces[~wide]] = False
+    alone[np.setdiff1d(np.arange(len(alone)), sheet.faces.ravel())] = False
+    at = np.flatnonzero(alone)
+    corners = sheet.vertices[at][:, None, :] + 0.01 * spacing * np.eye(3)
+    tiny = len(sheet.vertices) + np.arange(3 * len(at)).reshape(-1, 3)
+    return drop_unreferenced(Mesh(np.vstack([sheet.vertices, corners.reshape(-1, 3)]), np.vstack([sheet.faces[~wide], tiny]), sheet.name))
 
 
 def has_opening(faces: np.ndarray) -> bool:

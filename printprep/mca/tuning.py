@@ -13,7 +13,7 @@ __all__ = [
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS",
-    "RELIEF_OUTSIDE", "RELIEF_LEFT_OUT", "RELIEF_BACK_MM", "RELIEF_JITTER",
+    "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -92,6 +92,9 @@ SHELL_MAX_CELLS = 3e6
 # carton; 6 for bun000, whose ear the range scan saw apart from the head
 RELIEF_OUTSIDE = (3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 64.0)
 RELIEF_LEFT_OUT = 0.005
+# wide triangles inside the footprint holding more area than a disc of this radius (spacings) are a hole the
+# view sees through (a torus from 45 degrees), carved; smaller ones (a scan's dropouts) are spanned
+RELIEF_HOLE = 10.0
 RELIEF_BACK_MM = 1.0  # the flat back lies this far behind the deepest scanned point (mm; run: the profile's minimum wall if thicker)
 # every vertex is moved along the view by a random amount up to the first of these multiples of the
 # diagonal, then those of faces PyMeshLab's float test still flags by up to the next, and so on: its test
