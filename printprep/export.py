@@ -82,12 +82,15 @@ def _hull_facets(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
     return normal, area
 
 
-def orient(mesh: Mesh, how: str) -> np.ndarray:
-    """(4, 4) rotation for an orientation rule: as-is, flat (largest hull facet down), min-height."""
+def orient(mesh: Mesh, how: str, *, down: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4) rotation for an orientation rule: as-is, flat (largest hull facet down), min-height.
+    ``down``: with as-is, the direction of the part to stand on (a relief's flat back) turned down."""
     if how not in ORIENTATIONS:
         raise InputError(f"orientation {how!r} is not one of {', '.join(ORIENTATIONS)}")
     m = np.eye(4)
     if how == "as-is":
+        if down is not None:
+            m[:3, :3] = _rotation_to(np.asarray(down, dtype=np.float64), np.array([0, 0, -1.0]))
         return m
     normals, areas = _hull_facets(mesh)
     down = np.array([0, 0, -1.0])
@@ -149,9 +152,11 @@ def _place_xy(size: np.ndarray, profile: PrinterProfile) -> np.ndarray | None:
     return None
 
 
-def prepare(mesh: Mesh, profile: PrinterProfile, *, orientation: str = "as-is", scale_to_fit: bool = False) -> tuple[Mesh, Placement]:
-    """Orient, place on the bed (z-min = 0, centred away from exclusions) and check the fit."""
-    rot = orient(mesh, orientation)
+def prepare(mesh: Mesh, profile: PrinterProfile, *, orientation: str = "as-is", scale_to_fit: bool = False,
+            down: np.ndarray | None = None) -> tuple[Mesh, Placement]:
+    """Orient, place on the bed (z-min = 0, centred away from exclusions) and check the fit; ``down``: see
+    ``orient``."""
+    rot = orient(mesh, orientation, down=down)
     work = mesh.transformed(rot)
     size = work.extents
     c = profile.clearance_mm

@@ -86,7 +86,7 @@ def load_part(
         if shell is not None:
             if progress:
                 progress(f"making a shell {shell:g} mm thick behind the scanned surface")
-            mca = make_shell(mca, points, shell / factor, factor)
+            mca = make_shell(mca, points, shell / factor)
             info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
             info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
         elif base is not None and wants_relief(mca.stats):
@@ -138,7 +138,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     # for the report, as if it will pass (manifold3d already took it as a solid); thrown away
     # if it needs repair after all (a different mesh).
     try:
-        early = _place_and_measure(job, mesh, cloud, timings, pending.solid) if job.report and pending.solid is not None else None
+        early = _place_and_measure(job, mesh, cloud, mca, timings, pending.solid) if job.report and pending.solid is not None else None
     except BaseException:  # Ctrl-C or SIGTERM meanwhile: stop the child too
         pending.cancel()
         raise
@@ -159,7 +159,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
     if early is not None:
         placed, placement, analyses = early
     else:
-        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit, down=_back(job, mca))
         analyses = None
     _move_metrics(val, placed, np.asarray(placement.transform))
     say("checking what the printer can print")
@@ -195,7 +195,15 @@ def _later_imports() -> None:
     import printprep.report  # noqa: F401
 
 
-def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[str, float], solid: Any) -> tuple[Mesh, Any, Any] | None:
+def _back(job: Job, mca: MCAResult | None) -> np.ndarray | None:
+    """The direction a relief (``--base``) stands on, its flat back, when the job keeps the part as it is."""
+    if mca is None or "relief" not in mca.stats or job.orientation != "as-is":
+        return None
+    return -np.asarray(mca.stats["relief"]["direction"])
+
+
+def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, mca: MCAResult | None, timings: dict[str, float],
+                       solid: Any) -> tuple[Mesh, Any, Any] | None:
     """(placed mesh, placement, report analyses), or None when placing fails (the normal path,
     after validation and repair, then says why). ``solid``: the mesh's manifold3d.Manifold from
     validation; moved with the part, it saves building it again."""
@@ -203,7 +211,7 @@ def _place_and_measure(job: Job, mesh: Mesh, cloud: Cloud | None, timings: dict[
 
     t = time.perf_counter()
     try:
-        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit)
+        placed, placement = prepare(mesh, job.profile, orientation=job.orientation, scale_to_fit=job.scale_to_fit, down=_back(job, mca))
         reference = reference_points(job, cloud, placement.transform)
         moved = solid.transform(np.asarray(placement.transform, float)[:3, :4])
         analyses = analyse_part(placed, job.profile, reference, walls=True, solid=moved)

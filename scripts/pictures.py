@@ -7,6 +7,8 @@
 - kitten-alphas.png: `printprep alphas --preview`, the candidates side by side;
 - partial-bunny.png: the Open3D bunny (tests/data), whose base was never scanned, carved and sealed;
 - shell-bunny.png: the same scan made a 2 mm shell (`--shell 2`), cut in half;
+- relief-scans.png: two real scans from one side (PCL's milk carton, CGAL's b9, tests/data) without and with
+  `--base`: the solid the cut or carving gives, and the relief with its flat back;
 - view-kitten.png: the page of `printprep view` on the kitten, the paper's median surface with its points, in
   Debian's headless Chromium (scripts/install-browser; skipped without it).
 """
@@ -114,6 +116,29 @@ def shell_bunny() -> None:
     (OUT / "shell-bunny.png").write_bytes(views)
 
 
+def relief_scans() -> None:
+    """PCL's milk carton and CGAL's b9, each scanned from one side: the solid alone, then the relief (--base),
+    both turned so that the view they were scanned from is up (the "top" picture looks at the scan)."""
+    from printprep.mca.one_view import make_relief
+    from printprep.mca.tuning import RELIEF_BACK_MM
+
+    panels = []
+    for name, factor, what in (("pcl_milk.pcd", 1000.0, "PCL's milk carton"), ("cgal_b9_training.ply", 1.0, "CGAL's b9")):
+        pts = read_cloud(ROOT / "tests" / "data" / "clouds" / name).points * factor
+        res = mesh_cloud(pts)
+        relief = make_relief(res, pts, RELIEF_BACK_MM)
+        up = np.array(relief.stats["relief"]["direction"])
+        axis = np.cross(up, [0.0, 0.0, 1.0])
+        angle = np.arctan2(np.linalg.norm(axis), up[2])
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / max(np.linalg.norm(axis), 1e-12)
+        turn = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k  # Rodrigues: the view direction to +z
+        for mesh, title in ((res.mesh, f"{what}, scanned from one side: the solid alone (it buries the scan)"),
+                            (relief.mesh, f"{what} with --base: the scan, walls from its rim to a flat back")):
+            turned = Mesh(mesh.vertices @ turn.T, mesh.faces, mesh.name)
+            panels.append(render_views(picture_mesh(turned, 60000), views=("top", "iso", "side"), size_px=(1200, 340), title=title))
+    _stack(panels, OUT / "relief-scans.png")
+
+
 def _until(driver: object, script: str, timeout: float = 120) -> None:
     import time
 
@@ -167,7 +192,7 @@ def view_kitten() -> None:
 def main() -> None:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     OUT.mkdir(parents=True, exist_ok=True)
-    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, view_kitten):
+    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, relief_scans, view_kitten):
         make()
         print(f"made {make.__name__}")
 

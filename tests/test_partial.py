@@ -282,3 +282,31 @@ def test_run_writes_the_shell_and_says_how_thick_it_is(runner, tmp_path) -> None
     part = read_mesh(folder / "view.stl")[0]
     assert abs(part.volume - sidecar["volume_mm3"]) < 1e-3 * sidecar["volume_mm3"]
     assert "2 mm behind the scanned surface" in (folder / "view.report.html").read_text()
+
+
+def test_run_writes_the_relief_and_says_how_it_was_closed(runner, tmp_path) -> None:
+    """`run --base` on a real scan from one side: the print file is the relief, and the sidecar (valid
+    against its schema) and the report say how it was closed, its back as deep as the profile's minimum
+    wall where that is over 1 mm."""
+    import json
+
+    import jsonschema
+
+    from printprep.profiles import load_profile
+
+    folder = tmp_path / "out"
+    result = invoke(runner, "run", CLOUDS / "pcl_milk.pcd", "--units", "m", "--scale", "0.5", "-o", folder, "--base", "--no-pictures",
+                    "--profile", "prusa-mk4")
+    assert result.exit_code == 0, result.output
+    assert "no alpha sealed" not in result.output  # answered by --base
+    sidecar = json.loads((folder / "pcl_milk.json").read_text())
+    schema = json.loads((MESHES.parent.parent.parent / "docs" / "schemas" / "sidecar.schema.json").read_text())
+    jsonschema.validate(sidecar, schema)
+    assert sidecar["printable"] and sidecar["relief"]["points_left_out"] == 0
+    assert sidecar["relief"]["back"] == max(1.0, load_profile("prusa-mk4").min_wall_mm)
+    assert np.linalg.norm(sidecar["relief"]["direction"]) == pytest.approx(1.0)
+    assert "rim to a flat back 1 mm behind its deepest point" in (folder / "pcl_milk.report.html").read_text()
+    part = read_mesh(folder / "pcl_milk.stl")[0].to_trimesh()  # placed on its flat back
+    bottom = part.area_faces[(part.face_normals[:, 2] < -0.999) & (part.triangles_center[:, 2] < 0.01)].sum()
+    facing = np.asarray(sidecar["transform"])[:3, :3] @ np.asarray(sidecar["relief"]["direction"])
+    assert facing[2] == pytest.approx(1.0) and bottom > 0.2 * part.area

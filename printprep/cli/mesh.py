@@ -102,7 +102,7 @@ def mesh(
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         if shell is not None:
             status(f"making a shell {shell:g} mm thick behind the scanned surface")
-            res = make_shell(res, points, shell / factor, factor)
+            res = make_shell(res, points, shell / factor)
         elif base and wants_relief(res.stats):
             status("closing the scan with walls to a flat back")
             res = make_relief(res, points, RELIEF_BACK_MM / factor, factor)

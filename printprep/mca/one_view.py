@@ -24,10 +24,7 @@ its rim decides: the normal of the plane fitted to the opening). The points are 
 across the view (Delaunay, 2D), the footprint carved from outside through wide triangles, and each point
 lifted back to its place: the sheet is a height field over the footprint, so it cannot cross itself, and
 every scanned point in the footprint is a vertex of it. Walls go straight back from the footprint's rim to
-a flat back behind the deepest point, triangulated as the footprint is. Where the cut's solid buries
-scanned points, the shell is made from the relief and its sheet less the faces that bridge a depth jump
-(curtains, wider than the sampling: ``wide_faces``); where it keeps them all (Spot from the side, a torus
-from 45 degrees), from the solid's sheet as before, which has no curtains.
+a flat back behind the deepest point, triangulated as the footprint is.
 """
 
 from __future__ import annotations
@@ -53,7 +50,7 @@ from printprep.mca.tuning import (
     SHELL_CELL,
     SHELL_MAX_CELLS,
 )
-from printprep.mesh import Mesh, drop_unreferenced, face_areas
+from printprep.mesh import Mesh, face_areas
 
 if TYPE_CHECKING:
     from printprep.mca.algorithm import MCAResult
@@ -78,7 +75,7 @@ def check_shell(shell_mm: float | None, *, base: bool = False, min_wall_mm: floa
                          f"give at least --shell {min_wall_mm:g}")
 
 
-def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit: float = 1.0) -> MCAResult:
+def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResult:
     """``res`` with its solid made a shell ``thickness`` thick (cloud units) behind its scanned sheet;
     ``stats["shell"]`` says what was done and measured, ``stats["fidelity"]`` is measured on the shell."""
     if res.planar or not res.solid_rule:
@@ -88,13 +85,7 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit
         raise InputError("--shell: the cloud has no unscanned opening (it was scanned all round), so a shell would be a hollow "
                          "part with a sealed cavity; mesh it without --shell")
     t = time.perf_counter()
-    if wants_relief(res.stats) and res.stats["fidelity"]["points_off"] > 0:  # the solid buries scanned points: thickened
-        # behind the relief's sheet instead (its back a shell and a half deeper), without its curtains across depth jumps
-        solid, made = relief(points, view_direction(res.mesh, res.spacing), res.spacing, 1.5 * thickness, mm_per_unit=mm_per_unit)
-        sheet = Mesh(solid.vertices, solid.faces[: made["sheet_faces"]], solid.name)
-        sheet = _scanned_faces(sheet, res.spacing)
-    else:
-        solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
+    solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
     mesh, done = thicken(solid, sheet, thickness)
     stats = {**res.stats, "shell": done, "fidelity": fidelity(points, res.spacing, mesh, np.zeros(0, np.int64))}
     warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
@@ -125,7 +116,8 @@ def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: fl
     closed = float(area[made["sheet_faces"]:].sum())
     fid.update(unscanned_area=closed, unscanned_share=closed / float(area.sum()))
     stats = {**res.stats, "relief": made, "fidelity": fid}
-    warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
+    answered = ("the cloud looks like a scan from one side", "no alpha sealed the cloud into a solid")
+    warnings = [w for w in res.warnings if not w.startswith(answered)]
     return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
                                timings={**res.timings, "relief": time.perf_counter() - t})
 
@@ -276,22 +268,6 @@ def _components(faces: np.ndarray, member: np.ndarray) -> np.ndarray:
     same = (e[1:] == e[:-1]).all(axis=1) & member[o[1:]] & member[o[:-1]]
     graph = coo_matrix((np.ones(int(same.sum())), (o[:-1][same], o[1:][same])), shape=(m, m))
     return np.asarray(connected_components(graph, directed=False)[1])
-
-
-def _scanned_faces(sheet: Mesh, spacing: float) -> Mesh:
-    """The faces of a relief's ``sheet`` that were scanned: those wider than the sampling (``wide_faces``:
-    curtains across a depth jump, steep slivers where the view grazes the surface) dropped, and each point
-    that only such faces held given as a triangle a hundredth of a spacing across round it, so the shell's
-    offset keeps it. (With those faces kept, whole or split to the thickness, PyMeshLab's resampling took
-    over 16 GB for Spot from above; without them, 0.1 GB.)"""
-    wide = wide_faces(sheet, spacing)
-    alone = np.ones(len(sheet.vertices), bool)
-    alone[sheet.faces[~wide]] = False
-    alone[np.setdiff1d(np.arange(len(alone)), sheet.faces.ravel())] = False
-    at = np.flatnonzero(alone)
-    corners = sheet.vertices[at][:, None, :] + 0.01 * spacing * np.eye(3)
-    tiny = len(sheet.vertices) + np.arange(3 * len(at)).reshape(-1, 3)
-    return drop_unreferenced(Mesh(np.vstack([sheet.vertices, corners.reshape(-1, 3)]), np.vstack([sheet.faces[~wide], tiny]), sheet.name))
 
 
 def has_opening(faces: np.ndarray) -> bool:
