@@ -14,7 +14,7 @@ Each row: printable (the verdict `printprep mesh` gives: every check, the scan's
 failed checks' counts), shells, the shell's cavities filled and
 crumbs dropped, the scanned points farther than 0.5% of the diagonal from the surface and the farthest
 (% of the diagonal; an upper bound under 0.5%), the shell's thickness measured on its inner surface
-(median, 5th-95th percentile, mm), seconds for the shell alone.
+(median, 5th-95th percentile, mm), seconds for the relief or the shell alone.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from printprep.io import read_cloud, read_mesh  # noqa: E402
 from printprep.mca import mesh_cloud  # noqa: E402
-from printprep.mca.one_view import make_relief, make_shell  # noqa: E402
+from printprep.mca.one_view import make_relief, make_shell, wants_relief  # noqa: E402
 from printprep.mca.tuning import RELIEF_BACK_MM  # noqa: E402
 from printprep.validate import cloud_verdict  # noqa: E402
 
@@ -108,7 +108,7 @@ def main() -> None:
         for how in ("--base", f"--shell {args.shell:g}"):
             t = time.perf_counter()
             try:
-                out = make_shell(res, pts, args.shell) if how.startswith("--shell") else make_relief(res, pts, RELIEF_BACK_MM) if res.stats.get("one_view") else res
+                out = make_shell(res, pts, args.shell) if how.startswith("--shell") else make_relief(res, pts, RELIEF_BACK_MM) if wants_relief(res.stats) else res
             except Exception as exc:  # noqa: BLE001 - a row says what failed
                 print(f"| {case} | {len(pts)} | {how} | failed: {exc} |")
                 continue
