@@ -359,5 +359,10 @@ def arrangement(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np
     Returns (vertices (n, 3), faces (m, 3), birth (m,) the input face each came from, number of cells,
     cells (m, 2) the cell on the positive and on the negative side of each face (0 = the outside),
     crossing face pairs)."""
+    return start_arrangement(mesh).result()  # type: ignore[no-any-return]
+
+
+def start_arrangement(mesh: Mesh) -> Pending:
+    """``arrangement`` started in its child while the caller goes on; ``.result()`` gives its value."""
     _guard(mesh, "arrangement")
-    return isolated("arrangement", _arrangement, mesh.vertices, mesh.faces, library="libigl")  # type: ignore[no-any-return]
+    return Pending("arrangement", _arrangement, mesh.vertices, mesh.faces, library="libigl")

@@ -153,23 +153,28 @@ def repair(
     check_repair_memory(len(mesh.faces))
     say = progress or (lambda _: None)
     say("validating the input")
-    first = validate(mesh)
-    if not first.printable:
-        _refuse_soup(mesh)
-    options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges, "min_shell_share": min_shell_share}
-    crashed: list[str] = []
-    steps: list[RepairStep] = []
-    current, val = _climb(mesh, first, steps, options, say, crashed)
-    if not val.printable and first.count("boundary_edges") > 0 and first.count("self_intersections") > 0:
-        # Open pieces that cross: the ladder's hole filling and shell removal work on pieces that were never
-        # meant to close by themselves. Rebuild from the soup instead (the winding step on the input as it
-        # came), then climb again; taken only if that ends printable.
-        soup_steps: list[RepairStep] = []
-        rebuilt = _rebuild_from_soup(mesh, first, soup_steps, say)
-        if rebuilt is not None:
-            alt, alt_val = _climb(rebuilt[0], rebuilt[1], soup_steps, options, say, [])
-            if alt_val.printable:
-                current, val, steps = alt, alt_val, soup_steps
+    early = _Early.start(mesh)
+    try:
+        first = validate(mesh)
+        if not first.printable:
+            _refuse_soup(mesh)
+        options: dict[str, Any] = {"merge_tolerance": merge_tolerance, "max_hole_edges": max_hole_edges,
+                                   "min_shell_share": min_shell_share, "early": early}
+        crashed: list[str] = []
+        steps: list[RepairStep] = []
+        current, val = _climb(mesh, first, steps, options, say, crashed)
+        if not val.printable and first.count("boundary_edges") > 0 and first.count("self_intersections") > 0:
+            # Open pieces that cross: the ladder's hole filling and shell removal work on pieces that were never
+            # meant to close by themselves. Rebuild from the soup instead (the winding step on the input as it
+            # came), then climb again; taken only if that ends printable.
+            soup_steps: list[RepairStep] = []
+            rebuilt = _rebuild_from_soup(mesh, first, soup_steps, say, early)
+            if rebuilt is not None:
+                alt, alt_val = _climb(rebuilt[0], rebuilt[1], soup_steps, options, say, [])
+                if alt_val.printable:
+                    current, val, steps = alt, alt_val, soup_steps
+    finally:
+        early.cancel()
 
     def record(name: str, action: str, new: Mesh, changes: dict[str, Any]) -> None:
         nonlocal current, val
@@ -213,10 +218,49 @@ def _climb(mesh: Mesh, val: Validation, steps: list[RepairStep], options: dict[s
     return current, val
 
 
-def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say: Any) -> tuple[Mesh, Validation] | None:
+@dataclass
+class _Early:
+    """The input's arrangement, started beside its validation when the input is closed, each edge between
+    two faces (a part whose faces may cross, the winding step's case): the two run on the two cores. Its
+    value serves the winding step only on the input itself; otherwise it is stopped unused."""
+
+    mesh: Mesh
+    pending: backend.Pending | None
+    value: Any = None
+
+    @classmethod
+    def start(cls, mesh: Mesh) -> _Early:
+        from printprep.winding import arrangement_input
+
+        if len(mesh.faces) == 0 or not backend.coordinates_in_range(mesh):
+            return cls(mesh, None)
+        counts = edge_topology(mesh.faces, len(mesh.vertices))["counts"]
+        closed = arrangement_input(mesh)[0]
+        if not (counts == 2).all() or len(closed.faces) == 0:
+            return cls(mesh, None)
+        return cls(mesh, backend.start_arrangement(closed))
+
+    def of(self, mesh: Mesh) -> Any:
+        """The arrangement when ``mesh`` is the input it was started for, else None (raises BackendError as
+        ``backend.arrangement`` does)."""
+        if mesh is not self.mesh or (self.pending is None and self.value is None):
+            return None
+        if self.value is None:
+            pending, self.pending = self.pending, None
+            assert pending is not None
+            self.value = pending.result()
+        return self.value
+
+    def cancel(self) -> None:
+        if self.pending is not None:
+            self.pending.cancel()
+            self.pending = None
+
+
+def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say: Any, early: _Early | None = None) -> tuple[Mesh, Validation] | None:
     """The winding step on the input as it came, as one soup of faces: the region its faces wind around."""
     say("repair: rebuilding from the faces as a soup")
-    if (found := _winding_of(mesh, openings_count=False)) is None:
+    if (found := _winding_of(mesh, openings_count=False, early=early)) is None:
         return None
     out, changes = found
     new_val = changes.pop(CHECKED, None) or validate(out)
@@ -239,14 +283,14 @@ def _refuse_soup(mesh: Mesh) -> None:
         )
 
 
-def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, Any]] | None:
+def _winding_of(mesh: Mesh, *, openings_count: bool, early: _Early | None = None) -> tuple[Mesh, dict[str, Any]] | None:
     """The winding solid of ``mesh`` with its counts (and the volumes before and after), or None when CGAL
     refuses the faces, when there is nothing the arrangement resolves (no crossing pair; with
     ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant."""
     from printprep.winding import winding_solid
 
     try:
-        out, changes = winding_solid(mesh)
+        out, changes = winding_solid(mesh, arranged=early.of(mesh) if early is not None else None)
     except BackendError:  # CGAL refuses faces that rounding left degenerate: the later steps (and --wrap) remain
         return None
     if changes["crossing_pairs"] == 0 and (not openings_count or changes["openings_closed"] == 0):
@@ -258,8 +302,8 @@ def _winding_of(mesh: Mesh, *, openings_count: bool) -> tuple[Mesh, dict[str, An
     return out, {**changes, "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
 
 
-def _winding(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
-    if val.count("self_intersections") == 0 or (found := _winding_of(mesh, openings_count=True)) is None:
+def _winding(mesh: Mesh, val: Validation, *, early: _Early | None = None, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:
+    if val.count("self_intersections") == 0 or (found := _winding_of(mesh, openings_count=True, early=early)) is None:
         return None
     out, changes = found
     action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "

@@ -29,7 +29,7 @@ from printprep import backend
 from printprep.mesh import Mesh, face_areas
 from printprep.validate import edge_topology
 
-__all__ = ["winding_solid", "close_openings", "INSIDE", "MIN_SOLID_FACES"]
+__all__ = ["winding_solid", "arrangement_input", "close_openings", "INSIDE", "MIN_SOLID_FACES"]
 
 INSIDE = 0.5  # |generalized winding number| at or above which a cell is solid (Jacobson et al. 2013)
 MIN_SOLID_FACES = 4  # a piece with fewer faces cannot bound a volume (a tetrahedron has four)
@@ -69,8 +69,17 @@ def _probes(vertices: np.ndarray, faces: np.ndarray, eps: float) -> tuple[np.nda
     return centre + eps * normal, centre - eps * normal
 
 
-def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
-    """The boundary of the region ``mesh`` winds around (see the module docstring).
+def arrangement_input(mesh: Mesh) -> tuple[Mesh, np.ndarray, int]:
+    """What ``winding_solid`` arranges: (``mesh`` without its faces of no area, which CGAL refuses, and its
+    openings closed by fans; those faces; the number of openings)."""
+    solid_faces = mesh.faces[face_areas(mesh.vertices, mesh.faces) > 0]
+    closed, openings = close_openings(Mesh(mesh.vertices, solid_faces, mesh.name))
+    return closed, solid_faces, openings
+
+
+def winding_solid(mesh: Mesh, *, arranged: tuple[Any, ...] | None = None) -> tuple[Mesh, dict[str, Any]]:
+    """The boundary of the region ``mesh`` winds around (see the module docstring). ``arranged``: the
+    arrangement of ``arrangement_input(mesh)[0]``, when it was computed already (``backend.arrangement``).
 
     Returns the new mesh (faces oriented outward; rounded to doubles, it may touch itself along an
     edge or at a point and hold slivers, which ``printprep.settle`` takes out) and the counts:
@@ -79,9 +88,8 @@ def winding_solid(mesh: Mesh) -> tuple[Mesh, dict[str, Any]]:
     ``solid_cells``, ``faces_before``, ``faces_after``."""
     import igl
 
-    solid_faces = mesh.faces[face_areas(mesh.vertices, mesh.faces) > 0]  # CGAL refuses collinear faces
-    closed, openings = close_openings(Mesh(mesh.vertices, solid_faces, mesh.name))
-    vv, ff, birth, n_cells, cells, pairs = backend.arrangement(closed)
+    closed, solid_faces, openings = arrangement_input(mesh)
+    vv, ff, birth, n_cells, cells, pairs = arranged if arranged is not None else backend.arrangement(closed)
     probes = np.concatenate(_probes(vv, ff, OFFSET * mesh.diagonal))
     side = np.concatenate([cells[:, 0], cells[:, 1]])
     weight = np.concatenate([face_areas(vv, ff)] * 2)

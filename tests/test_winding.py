@@ -290,3 +290,28 @@ def test_the_probes_read_do_not_depend_on_the_order_of_the_faces() -> None:
     again, _ = _sample(side[shuffle], weight[shuffle], probes[shuffle], 2)
     assert len(pick) == CELL_PROBES
     assert sorted(map(tuple, probes[pick])) == sorted(map(tuple, probes[shuffle][again]))
+
+
+def test_the_arrangement_started_beside_validation_changes_nothing(crossing, monkeypatch) -> None:
+    """A closed part's arrangement starts while its validation runs (the two cores): the repair is the
+    one computed after it, vertex for vertex, and no child is left running, whether it was used (the
+    crossing part) or not (a printable part)."""
+    import multiprocessing
+
+    import printprep.repair as ladder
+
+    mesh, fixed, _ = crossing
+    used: list[bool] = []
+    of = ladder._Early.of
+    monkeypatch.setattr(ladder._Early, "of", lambda self, m: used.append((value := of(self, m)) is not None) or value)
+    again, _ = repair(mesh)
+    assert True in used  # the winding step took the early arrangement
+    assert np.array_equal(again.vertices, fixed.vertices) and np.array_equal(again.faces, fixed.faces)
+    monkeypatch.setattr(ladder._Early, "start", classmethod(lambda cls, m: cls(m, None)))
+    after, _ = repair(mesh)
+    assert np.array_equal(after.vertices, fixed.vertices) and np.array_equal(after.faces, fixed.faces)
+    monkeypatch.undo()
+    cube, _ = read_mesh(MESHES / "trimesh_20mm-xyz-cube.stl")
+    out, rep = repair(cube)
+    assert not rep.steps and out is cube
+    assert not multiprocessing.active_children()
