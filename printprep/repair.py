@@ -403,8 +403,14 @@ def _manifold(mesh: Mesh, val: Validation, **_: Any) -> tuple[str, str, Mesh, di
     return "manifold", "removed faces on non-manifold edges, split non-manifold vertices", out, changes
 
 
-HOLE_VARIANTS = (  # tried in order: plain fill refusing self-intersections, then refined fill
+# Tried in order: a plain fill refusing self-intersections, a plain fill that may cross the surface, a
+# refined fill. A fill that adds no vertex is preferred whenever it closes every hole: its crossings are the
+# winding step's, which splits faces where they meet (the new vertices lie on the input's faces), and the
+# faces PyMeshLab's float test flags where CGAL's exact one finds no crossing are the refill step's. The
+# refined fill's vertices lie off the input (the Stanford zipper bunny's 14, up to 2.4% of the diagonal).
+HOLE_VARIANTS = (
     {"selfintersection": True, "refinehole": False},
+    {"selfintersection": False, "refinehole": False},
     {"selfintersection": False, "refinehole": True},
 )
 
@@ -415,7 +421,7 @@ def _holes(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tup
     if not holes and not winding:
         return None
     f = backend.FILTERS
-    best: tuple[tuple[int, int], Mesh, dict[str, Any]] | None = None
+    best: tuple[tuple[int, int, int], Mesh, dict[str, Any]] | None = None
     for variant in HOLE_VARIANTS if holes else ({},):
         steps: list[tuple[str, dict[str, Any]]] = []
         if holes:
@@ -423,10 +429,13 @@ def _holes(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tup
         steps.append((f["orient"], {}))
         closed, flipped = orient_outward(backend.pymeshlab_repair(mesh, steps, "hole closing and orientation"))
         check = validate(closed)
-        score = (check.count("boundary_edges"), check.count("self_intersections"))
+        flagged = check.count("self_intersections")
+        refined = int(variant.get("refinehole", False))
+        crossing = backend.exact_crossings(closed) if flagged > 0 and check.count("boundary_edges") == 0 else flagged
+        score = (check.count("boundary_edges"), refined, crossing)
         if best is None or score < best[0]:
             best = (score, closed, {"variant": variant, "flipped": flipped})
-        if score == (0, 0):
+        if score == (0, 0, 0):
             break
     assert best is not None
     out, info = best[1], best[2]

@@ -17,6 +17,9 @@ DATA = Path(__file__).parent / "data"
 CLOUDS = DATA / "clouds"
 MESHES = DATA / "meshes"
 EXAMPLE = Path(__file__).parent.parent / "examples" / "kitten.xyz"
+# the hole fills the repair ladder tried before it let a plain fill cross the surface (repair.HOLE_VARIANTS):
+# refusing crossings, then refined (new vertices); the zipper bunny's refined fill leaves folds
+REFINED_FILL = ({"selfintersection": True, "refinehole": False}, {"selfintersection": False, "refinehole": True})
 
 
 @pytest.fixture(autouse=True)

@@ -13,7 +13,7 @@ from printprep.io import read_cloud, read_mesh, write_mesh
 from printprep.mca import analyse
 from printprep.mesh import Mesh
 
-from conftest import EXAMPLE, MESHES, invoke
+from conftest import EXAMPLE, MESHES, REFINED_FILL, invoke
 
 CUBE = MESHES / "trimesh_20mm-xyz-cube.stl"
 CUBE_VOLUME = 7938.68  # mm^3 (tests/data/MANIFEST.md)
@@ -98,10 +98,12 @@ def test_repair_max_hole_edges_and_json(runner, tmp_path) -> None:
 
 
 def test_repair_wrap_closes_a_self_intersecting_part(runner, tmp_path, monkeypatch) -> None:
-    src = MESHES / "trimesh_bunny_zipper_res2.ply"  # folds PyMeshLab sees as crossings; no exact crossing to resolve
+    import printprep.repair as rp
+
+    src = MESHES / "trimesh_bunny_zipper_res2.ply"  # a refined fill leaves folds PyMeshLab sees as crossings; no exact crossing
+    monkeypatch.setattr(rp, "HOLE_VARIANTS", REFINED_FILL)
     refilled = invoke(runner, "repair", src, "-o", tmp_path / "r.stl", "--json")  # the refill step re-triangulates the folds
     assert refilled.exit_code == 0 and "refill" in [s["name"] for s in json.loads(refilled.stdout)["steps"]]
-    import printprep.repair as rp
 
     monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)  # without it, only the wrap makes the zipper printable
     plain = invoke(runner, "repair", src, "-o", tmp_path / "a.stl")

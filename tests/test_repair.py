@@ -13,7 +13,7 @@ from printprep.errors import BackendError
 from printprep.io import read_mesh
 from printprep.repair import repair
 
-from conftest import MESHES, invoke
+from conftest import MESHES, REFINED_FILL, invoke
 
 REPAIRABLE = [
     "admesh_block_fill-holes-bad.stl",       # hole
@@ -65,12 +65,13 @@ def test_clean_controls_unchanged(name: str) -> None:
 
 
 def test_wrap_repairs_a_self_intersecting_shell(monkeypatch) -> None:
-    """The zipper bunny without the refill step: folds PyMeshLab counts as crossings, none the exact
-    arrangement finds, so only the wrap makes it printable. (With the refill, the ladder repairs it
+    """The zipper bunny filled with new vertices and without the refill step: folds PyMeshLab counts as
+    crossings, none the exact arrangement finds, so only the wrap makes it printable. (With the refill, the ladder repairs it
     without the wrap: test_winding.)"""
     import printprep.repair as rp
 
     monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)
+    monkeypatch.setattr(rp, "HOLE_VARIANTS", REFINED_FILL)  # the refined fill, whose folds the refill step re-triangulates
     mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
     _, plain = repair(mesh)
     assert not plain.after.printable and [c.name for c in plain.after.failed] == ["self_intersections"]

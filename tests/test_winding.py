@@ -14,7 +14,7 @@ from printprep.repair import repair
 from printprep.validate import validate
 from printprep.winding import close_openings, winding_solid
 
-from conftest import MESHES, invoke
+from conftest import MESHES, REFINED_FILL, invoke
 
 
 @pytest.fixture(scope="module")
@@ -129,6 +129,7 @@ def test_folds_a_hole_fill_left_are_retriangulated_from_the_same_vertices(monkey
     from printprep import backend
 
     mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
+    monkeypatch.setattr(rp, "HOLE_VARIANTS", REFINED_FILL)
     with monkeypatch.context() as m:
         m.setattr(rp, "_refill", lambda *a, **k: None)
         before, rep = repair(mesh)
@@ -145,6 +146,21 @@ def test_folds_a_hole_fill_left_are_retriangulated_from_the_same_vertices(monkey
     final, rep2 = repair(mesh)  # the ladder runs it itself, without --wrap
     assert rep2.after.printable and [s.name for s in rep2.steps][-1] == "refill"
     assert final.volume == pytest.approx(after.volume, rel=1e-3)
+
+
+
+@pytest.mark.parametrize("name", ["trimesh_bunny_zipper_res2.ply", "trimesh_wallhole.obj"])
+def test_holes_are_filled_without_new_vertices_off_the_input(name: str) -> None:
+    """The zipper bunny's holes and the wallhole's: a plain fill, the crossings it makes resolved by the
+    winding step, so every vertex of the printable result lies on the input's surface (the refined fill put
+    14 of the zipper's 2.4% of the diagonal away)."""
+    from printprep.analysis.deviation import point_mesh_distance
+
+    mesh, _ = read_mesh(MESHES / name)
+    out, rep = repair(mesh)
+    assert rep.after.printable, [c.detail for c in rep.after.failed]
+    assert not next(s for s in rep.steps if s.name == "holes").changes["refined_fill"]
+    assert point_mesh_distance(mesh, out.vertices).max() < 1e-6 * mesh.diagonal
 
 
 def test_the_refill_leaves_a_real_crossing_to_the_winding_step() -> None:
