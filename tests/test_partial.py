@@ -310,3 +310,17 @@ def test_run_writes_the_relief_and_says_how_it_was_closed(runner, tmp_path) -> N
     bottom = part.area_faces[(part.face_normals[:, 2] < -0.999) & (part.triangles_center[:, 2] < 0.01)].sum()
     facing = np.asarray(sidecar["transform"])[:3, :3] @ np.asarray(sidecar["relief"]["direction"])
     assert facing[2] == pytest.approx(1.0) and bottom > 0.2 * part.area
+
+
+def test_a_relief_that_cannot_be_made_is_refused_in_one_line() -> None:
+    """Points that lie on a line across the view, or too sparse for any triangle to cover the footprint:
+    an InputError (one line, exit 4 on the command line), not a traceback."""
+    from printprep.errors import InputError
+    from printprep.mca.one_view import relief
+
+    line = np.c_[np.linspace(0, 10, 50), np.zeros(50), np.linspace(0, 1, 50)]
+    with pytest.raises(InputError, match="lie on a line"):
+        relief(line, np.array([0.0, 0.0, 1.0]), 0.2, 1.0)
+    scattered = np.random.default_rng(0).uniform(0, 100, (30, 3))
+    with pytest.raises(InputError, match="too sparse"):
+        relief(scattered, np.array([0.0, 0.0, 1.0]), 0.01, 1.0)

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, QhullError
 
 from printprep.errors import BackendError, InputError
 from printprep.mca.fidelity import fidelity, wide_faces
@@ -145,13 +145,18 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
     a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
     uv = np.c_[points @ a, points @ np.cross(n, a)]
-    tri = Delaunay(uv)
+    try:
+        tri = Delaunay(uv)
+    except QhullError as exc:
+        raise InputError("--base: the scanned points seen along the view lie on a line; no relief can be made of them") from exc
     radius, area = _circumradius(uv[tri.simplices])
     for multiple in RELIEF_OUTSIDE:  # the narrowest carving that keeps (nearly) every point in one piece
         sheet = _footprint(tri, radius > multiple * spacing, area, np.pi * (RELIEF_HOLE * spacing) ** 2, len(points))
         left_out = len(points) - len(np.unique(sheet))
         if left_out <= RELIEF_LEFT_OUT * len(points):
             break
+    if len(sheet) == 0:
+        raise InputError("--base: the scanned points are too sparse across the view to cover any of it; no relief can be made of them")
     d1, d2 = uv[sheet[:, 1]] - uv[sheet[:, 0]], uv[sheet[:, 2]] - uv[sheet[:, 0]]
     sheet = np.where((d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0] > 0)[:, None], sheet, sheet[:, ::-1])  # facing the view
     used = np.unique(sheet)
@@ -209,6 +214,8 @@ def _footprint(tri: Any, wide: np.ndarray, area: np.ndarray, hole_area: float, n
             break
         out[out & np.isin(s, pinched).any(axis=1)] = False
     kept = s[~out]
+    if len(kept) == 0:
+        return kept
     label = _components(kept, np.ones(len(kept), bool))
     return kept[label == np.argmax(np.bincount(label))]
 
