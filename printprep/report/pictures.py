@@ -152,7 +152,8 @@ def render_views(
             for ex in excl:
                 er = np.column_stack([ex, np.zeros(len(ex))]) @ r.T
                 ax.fill(er[:, 0], er[:, 1], color="#f4b0b0", zorder=1, lw=0)
-        ax.add_collection(PolyCollection(tri[order][:, :, :2], facecolors=colours, edgecolors="none", zorder=2, antialiased=False))
+        ax.add_collection(PolyCollection(tri[order][:, :, :2], facecolors=colours, edgecolors="none", zorder=2, antialiased=False),
+                          autolim=False)  # the limits are set below: measuring the collection's extent took 0.23 s a figure
         # frame the part (the bed is context): its projected extent plus a margin
         lo, hi = pv[:, :2].min(axis=0), pv[:, :2].max(axis=0)
         pad = 0.25 * max(float((hi - lo).max()), 1e-9)
