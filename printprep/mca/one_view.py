@@ -223,8 +223,9 @@ def _footprint(tri: Any, wide: np.ndarray, area: np.ndarray, hole_area: float, n
 def _border(faces: np.ndarray) -> np.ndarray:
     """(k, 2) the edges used by one face only, as that face runs them."""
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    _, inverse, count = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
-    return edges[count[inverse.ravel()] == 1]
+    key = edges.min(axis=1) * (int(faces.max(initial=0)) + 1) + edges.max(axis=1)  # one integer per edge (row-wise unique
+    _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)  # took 3.9 s for 2.4M edges)
+    return edges[count[inverse] == 1]
 
 
 def _unflag(mesh: Mesh, mm_per_unit: float) -> tuple[Mesh, tuple[int, float]]:
