@@ -43,7 +43,8 @@ class Job:
     command: str = ""
     formats: tuple[str, ...] | None = None  # None: the profile's preferred formats
     accept_truncated: bool = False  # go on with what a truncated file holds (else exit 4)
-    base: bool = False  # a cloud scanned from one side is closed across its opening (else not printable)
+    base: bool = False  # a cloud scanned from one side is made a relief with a flat back (else not printable)
+    base_normal: tuple[float, float, float] | None = None  # the direction the relief faces (None: fitted to the opening)
     shell: float | None = None  # mm: a cloud with an opening becomes a shell this thick behind its scanned surface
     accept_small: bool = False  # a part too small for the nozzle is a warning, not a fail
     cleaning: dict[str, Any] = field(default_factory=dict)  # mca.cleaning.clean_points's options for a cloud

@@ -50,13 +50,14 @@ def load_part(
     smooth: bool | None = False,
     shell: float | None = None,
     base: float | None = None,
+    base_normal: tuple[float, float, float] | None = None,
 ) -> tuple[Mesh, Cloud | None, MCAResult | None, dict[str, Any], dict[str, float]]:
     """Read a mesh or mesh a cloud; returns (mesh in mm, cloud or None, MCA result, input info, timings).
     ``meanwhile``: work for later, run in a thread while Qhull triangulates a cloud. ``smooth``: smooth a
     cloud's points first (None: if it reads as noisy, ``mca.smoothing.wants_smoothing``). ``shell``: a cloud's
     solid made a shell this thick (mm) behind its scanned surface (``mca.one_view.make_shell``); ``base``: a
     cloud scanned from one side made a relief with a flat back this far (mm) behind its deepest point
-    (``mca.one_view.make_relief``)."""
+    (``mca.one_view.make_relief``), facing ``base_normal`` when given."""
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"--scale {scale:g} must be a positive number")
     factor = to_mm_factor(units) * scale
@@ -89,10 +90,10 @@ def load_part(
             mca = make_shell(mca, points, shell / factor)
             info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
             info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
-        elif base is not None and wants_relief(mca.stats):
+        elif base is not None and (wants_relief(mca.stats) or base_normal is not None):
             if progress:
                 progress("closing the scan with walls to a flat back")
-            mca = make_relief(mca, points, base / factor, factor)
+            mca = make_relief(mca, points, base / factor, factor, direction=base_normal)
             made = mca.stats["relief"]
             info["relief"] = {**made, "back": made["back"] * factor, "jittered": [made["jittered"][0], made["jittered"][1] * factor]}
         timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
@@ -119,7 +120,7 @@ def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:
         job.input, units=job.units, scale=job.scale, alpha=job.alpha, max_points=job.max_points,
         voxel=job.voxel, thickness=job.thickness, progress=say, meanwhile=_later_imports if job.report else None,
         accept_truncated=job.accept_truncated, cleaning=job.cleaning, smooth=job.smooth, shell=job.shell,
-        base=max(RELIEF_BACK_MM, job.profile.min_wall_mm) if job.base else None,
+        base=max(RELIEF_BACK_MM, job.profile.min_wall_mm) if job.base else None, base_normal=job.base_normal,
     )
     info["sha256"] = job.input_sha256 or file_sha256(job.input)
     if job.shown_as:

@@ -324,3 +324,25 @@ def test_a_relief_that_cannot_be_made_is_refused_in_one_line() -> None:
     scattered = np.random.default_rng(0).uniform(0, 100, (30, 3))
     with pytest.raises(InputError, match="too sparse"):
         relief(scattered, np.array([0.0, 0.0, 1.0]), 0.01, 1.0)
+
+
+def test_the_relief_faces_the_direction_given(runner, tmp_path) -> None:
+    """--base-normal X,Y,Z: the relief faces that direction (its flat back square to it), still through every
+    point; without --base, or not three finite numbers, it is refused in one line before any work."""
+    cloud = CLOUDS / "cgal_b9_training.ply"
+    out = tmp_path / "relief.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out, "--base", "--base-normal", "0,0,2")
+    assert result.exit_code == 0, result.output
+    assert "seen along (0.000, 0.000, 1.000, as given)" in result.output and "printable yes" in result.output
+    part = read_mesh(out)[0]
+    pts = read_cloud(cloud).points
+    tm = part.to_trimesh()
+    height = tm.vertices[:, 2]
+    back = (height[tm.faces] < pts[:, 2].min() - 0.5).all(axis=1)
+    assert back.any() and np.ptp(height[np.unique(tm.faces[back])]) < 1e-3 * tm.scale  # square to z
+    assert point_mesh_distance(part, pts).max() < 0.005 * float(np.linalg.norm(np.ptp(pts, axis=0)))
+    for args, says in ((["--base-normal", "0,0,1"], "give --base too"), (["--base", "--base-normal", "0,0"], "three finite numbers"),
+                       (["--base", "--base-normal", "0,0,0"], "not all zero"), (["--base", "--base-normal", "a,b,c"], "three numbers")):
+        bad = invoke(runner, "mesh", cloud, "-o", tmp_path / "bad.stl", *args)
+        assert bad.exit_code == 4 and says in bad.output and not (tmp_path / "bad.stl").exists(), bad.output
+        assert len(bad.output.strip().splitlines()) == 1

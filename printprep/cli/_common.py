@@ -99,7 +99,10 @@ def cleaning_options(clean: bool, remove_outliers: bool, remove_plane: bool, lar
     return out if any(out.values()) else {}
 
 
-BASE_HELP = "A cloud scanned from one side: close it with a back across the opening (a relief, a bust) instead of exit 3."
+BASE_HELP = ("A cloud scanned from one side: make it a relief, walls from the scan's rim to a flat back (a relief, a bust), "
+             "instead of exit 3.")
+BASE_NORMAL_HELP = ("With --base: the direction the relief faces, X,Y,Z in the cloud's frame (its flat back square to it); "
+                    "default: the normal of the plane fitted to the scan's opening.")
 SHELL_HELP = ("A cloud scanned from one side (or with unscanned openings): keep only a shell this thick (mm) behind the "
               "scanned surface, instead of a solid closed across the opening. run/export: at least the profile's minimum wall.")
 
@@ -107,6 +110,7 @@ SHELL_HELP = ("A cloud scanned from one side (or with unscanned openings): keep 
 AcceptTruncated = Annotated[bool, typer.Option("--accept-truncated", help=ACCEPT_TRUNCATED_HELP)]
 AcceptSmall = Annotated[bool, typer.Option("--accept-small", help=ACCEPT_SMALL_HELP)]
 Base = Annotated[bool, typer.Option("--base", help=BASE_HELP)]
+BaseNormal = Annotated[str | None, typer.Option("--base-normal", metavar="X,Y,Z", help=BASE_NORMAL_HELP)]
 Shell = Annotated[float | None, typer.Option("--shell", metavar="MM", help=SHELL_HELP)]
 Clean = Annotated[bool, typer.Option("--clean", help=CLEAN_HELP)]
 RemoveOutliers = Annotated[bool, typer.Option("--remove-outliers", help="Before meshing: statistical outlier removal.")]
@@ -126,3 +130,24 @@ NoSimplify = Annotated[bool, typer.Option("--no-simplify", help="run/export/batc
 
 def profile_option_help() -> str:
     return "Printer profile: a bundled or user profile name (printprep profiles list) or a .toml path."
+
+
+def base_direction(text: str | None, base: bool) -> tuple[float, float, float] | None:
+    """``--base-normal X,Y,Z`` as a unit direction (None when not given); refused without ``--base``, or
+    unless three finite numbers, not all zero."""
+    import numpy as np
+
+    from printprep.errors import InputError
+
+    if text is None:
+        return None
+    if not base:
+        raise InputError("--base-normal says which way the relief --base makes faces: give --base too")
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise InputError(f"--base-normal {text!r}: expected three numbers separated by commas") from None
+    if v.shape != (3,) or not np.isfinite(v).all() or not np.linalg.norm(v) > 0:
+        raise InputError(f"--base-normal {text!r}: expected three finite numbers, not all zero")
+    x, y, z = (float(c) for c in v / np.linalg.norm(v))
+    return x, y, z

@@ -14,6 +14,7 @@ from printprep.cli._common import (
     AcceptSmall,
     AcceptTruncated,
     Base,
+    BaseNormal,
     Clean,
     Crop,
     LargestCluster,
@@ -26,6 +27,7 @@ from printprep.cli._common import (
     Status,
     Tolerance,
     Units,
+    base_direction,
     cleaning_options,
     handle_errors,
     out,
@@ -125,6 +127,7 @@ def export(
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: AcceptTruncated = False,
     base: Base = False,
+    base_normal: BaseNormal = None,
     shell: Shell = None,
     accept_small: AcceptSmall = False,
     clean: Clean = False,
@@ -139,7 +142,7 @@ def export(
 ) -> None:
     """Write print-ready files for a printer: mm, oriented, on the bed, in its preferred formats, with a JSON sidecar."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, report=False,
-               accept_truncated=accept_truncated, base=base, shell=shell, accept_small=accept_small,
+               accept_truncated=accept_truncated, base=base, base_normal=base_direction(base_normal, base), shell=shell, accept_small=accept_small,
                cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop),
                smooth=smooth, tolerance=tolerance, max_faces=max_faces, simplify=not no_simplify)
     with Status(quiet) as status:
@@ -166,6 +169,7 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
     accept_truncated: AcceptTruncated = False,
     base: Base = False,
+    base_normal: BaseNormal = None,
     shell: Shell = None,
     accept_small: AcceptSmall = False,
     clean: Clean = False,
@@ -180,7 +184,7 @@ def run(
 ) -> None:
     """The whole job: mesh (clouds) -> repair (if needed) -> validate -> export -> QA report. Exit 0 printable, 3 not."""
     job = _job(input_, profile, output, units, scale, alpha, orient, scale_to_fit, max_points, voxel, thickness, pictures=pictures,
-               accept_truncated=accept_truncated, base=base, shell=shell, accept_small=accept_small,
+               accept_truncated=accept_truncated, base=base, base_normal=base_direction(base_normal, base), shell=shell, accept_small=accept_small,
                cleaning=cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop),
                smooth=smooth, tolerance=tolerance, max_faces=max_faces, simplify=not no_simplify)
     with Status(quiet) as status:

@@ -12,6 +12,7 @@ from printprep.cli import app
 from printprep.cli._common import (
     SMOOTH_HELP,
     Base,
+    BaseNormal,
     Clean,
     Crop,
     LargestCluster,
@@ -22,6 +23,7 @@ from printprep.cli._common import (
     Status,
     Tolerance,
     Units,
+    base_direction,
     cleaning_options,
     handle_errors,
     out,
@@ -76,6 +78,7 @@ def mesh(
     ascii_stl: Annotated[bool, typer.Option("--ascii", help="Write ASCII STL, as the paper does.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
     base: Base = False,
+    base_normal: BaseNormal = None,
     shell: Shell = None,
     clean: Clean = False,
     remove_outliers: RemoveOutliers = False,
@@ -90,6 +93,7 @@ def mesh(
     kind = "stl-ascii" if ascii_stl else _format_for(output, fmt)
     check_output_path(output, inputs=[cloud])
     check_shell(shell, base=base)
+    facing = base_direction(base_normal, base)
     c = read_cloud(cloud)
     options = cleaning_options(clean, remove_outliers, remove_plane, largest_cluster, crop)
     raw, cleaned = clean_points(c.points, **options) if options else (c.points, None)
@@ -103,9 +107,9 @@ def mesh(
         if shell is not None:
             status(f"making a shell {shell:g} mm thick behind the scanned surface")
             res = make_shell(res, points, shell / factor)
-        elif base and wants_relief(res.stats):
+        elif base and (wants_relief(res.stats) or facing is not None):
             status("closing the scan with walls to a flat back")
-            res = make_relief(res, points, RELIEF_BACK_MM / factor, factor)
+            res = make_relief(res, points, RELIEF_BACK_MM / factor, factor, direction=facing)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)
         simplified: dict = {}
         if tolerance is not None or max_faces is not None:
@@ -148,7 +152,7 @@ def mesh(
                   + (f"; crossing faces resolved by the repair ladder ({', '.join(sh['repaired'])})" if sh["repaired"] else ""))
     if "relief" in res.stats:
         rl = res.stats["relief"]
-        out.print(f"relief    seen along ({', '.join(f'{c:.3f}' for c in rl['direction'])}): walls from the scan's rim to a flat back "
+        out.print(f"relief    seen along ({', '.join(f'{c:.3f}' for c in rl['direction'])}{', as given' if rl['direction_given'] else ''}): walls from the scan's rim to a flat back "
                   f"{rl['back'] * factor:.3g} mm behind its deepest point; footprint carved at {rl['footprint_radius']:g} spacings, "
                   f"{rl['points_left_out']} points left out of it" + (f"; {rl['jittered'][0]} vertices moved up to {rl['jittered'][1] * factor:.2g} mm "
                   "along the view (exactly coplanar facets, which PyMeshLab's float test misreads)" if rl["jittered"][0] else ""))

@@ -101,16 +101,20 @@ def wants_relief(stats: dict[str, Any]) -> bool:
     return bool(stats.get("one_view")) or (fid is not None and fid["points_off"] > FIDELITY_MAX_SHARE * max(fid["points"], 1))
 
 
-def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: float = 1.0) -> MCAResult:
+def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: float = 1.0, *,
+                direction: tuple[float, float, float] | None = None) -> MCAResult:
     """``res`` with its solid, of a cloud scanned from one side, made a relief with a flat back ``back``
     behind the deepest scanned point (cloud units; ``mm_per_unit``: the scale it is written at);
     ``stats["relief"]`` says what was done, ``stats["fidelity"]`` is measured on the relief (what spans the
-    unscanned: its walls and back)."""
+    unscanned: its walls and back). ``direction``: the unit direction the relief faces, when the user gave it
+    (else ``view_direction``)."""
     if res.planar or not res.solid_rule:
         raise InputError("--base closes a 3D solid (alpha auto or --solid), not "
                          + ("a planar cloud (use --thickness)" if res.planar else "the paper's surface"))
     t = time.perf_counter()
-    mesh, made = relief(points, view_direction(res.mesh, res.spacing), res.spacing, back, mm_per_unit=mm_per_unit, name=res.mesh.name)
+    facing = np.asarray(direction, dtype=np.float64) if direction is not None else view_direction(res.mesh, res.spacing)
+    mesh, made = relief(points, facing, res.spacing, back, mm_per_unit=mm_per_unit, name=res.mesh.name)
+    made["direction_given"] = direction is not None
     fid = fidelity(points, res.spacing, mesh, made.pop("vertices_of"))
     area = face_areas(mesh.vertices, mesh.faces)
     closed = float(area[made["sheet_faces"]:].sum())
