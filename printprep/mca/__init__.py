@@ -19,7 +19,7 @@ manifold_repair.py     the boundary made a closed 2-manifold, by flipping simpli
 uncover.py             points buried under the surface exposed (the surface stays a closed 2-manifold)
 boundary.py            step 5: the faces two kept simplices do not share, oriented outward; singular elements
 fidelity.py            how well the solid keeps to the scan (the verdict's scan_fidelity and one_view)
-one_view.py            a cloud with an opening made a shell behind its scanned surface (``--shell T``)
+one_view.py            a cloud scanned from one side made a relief with a flat back (``--base``) or a shell (``--shell T``)
 planar.py              planar clouds: the sheet, or a plate ``--thickness`` thick
 tuning.py              every tuned constant, with what was measured
 algorithm.py           ``analyse`` (steps 1-3, once per cloud) and ``extract`` (steps 3-5, per alpha)

@@ -1,7 +1,7 @@
-"""A cloud scanned from one side made into a shell of even thickness (``--shell T``).
+"""A cloud scanned from one side made into a shell of even thickness (``--shell T``) or a relief (``--base``).
 
 The MCA's solid of a one-view cloud is the scanned sheet closed across the opening by the minimum cut's
-back, a surface of least area that was never scanned (``--base`` accepts that solid: a relief, a bust). A
+back, a surface of least area that was never scanned. A
 shell keeps only what was scanned: the part of the solid within T of the sheet. Its outer surface is the
 sheet itself (every scanned point stays where it was); its inner surface is the sheet's offset at distance
 T, from PyMeshLab's volumetric resampling of the sheet (the unsigned distance to it on a grid, then
@@ -16,11 +16,11 @@ The sheet is the solid's surface less the largest patch of faces that span what 
 (``fidelity.wide_faces``): the closure across the opening. Narrower bridged gaps inside the sheet stay in
 it, so they are thickened too.
 
-A cloud that the solid found scanned from one side (``stats["one_view"]``) is first made a relief
-(``make_relief``, ``--base``): the minimum cut's closure of such a cloud is a lid across its concavities
-that buries scanned points (the Stanford range scans, the milk carton), so the relief is built from the
-points themselves, seen along the view: the direction the scanned sheet faces (its vector area, which only
-its rim decides: the normal of the plane fitted to the opening). The points are triangulated in the plane
+Under ``--base``, a cloud scanned from one side (``stats["one_view"]``, or one whose solid buries its
+points: ``wants_relief``) is made a relief (``make_relief``): the minimum cut's closure of such a cloud is a
+lid across its concavities that buries scanned points (the Stanford range scans, the milk carton), so the
+relief is built from the points themselves, seen along the view: the direction the scanned sheet faces (its
+vector area, which only its rim decides: the normal of the plane fitted to the opening), or the one given. The points are triangulated in the plane
 across the view (Delaunay, 2D), the footprint carved from outside through wide triangles, and each point
 lifted back to its place: the sheet is a height field over the footprint, so it cannot cross itself, and
 every scanned point in the footprint is a vertex of it. Walls go straight back from the footprint's rim to
@@ -85,8 +85,8 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResul
         raise InputError("--shell: the cloud has no unscanned opening (it was scanned all round), so a shell would be a hollow "
                          "part with a sealed cavity; mesh it without --shell")
     t = time.perf_counter()
-    solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
-    mesh, done = thicken(solid, sheet, thickness)
+    sheet = scanned_sheet(res.mesh, res.spacing)
+    mesh, done = thicken(res.mesh, sheet, thickness)
     stats = {**res.stats, "shell": done, "fidelity": fidelity(points, res.spacing, mesh, np.zeros(0, np.int64))}
     warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
     return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
