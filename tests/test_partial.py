@@ -346,3 +346,29 @@ def test_the_relief_faces_the_direction_given(runner, tmp_path) -> None:
         bad = invoke(runner, "mesh", cloud, "-o", tmp_path / "bad.stl", *args)
         assert bad.exit_code == 4 and says in bad.output and not (tmp_path / "bad.stl").exists(), bad.output
         assert len(bad.output.strip().splitlines()) == 1
+
+
+def test_batch_makes_reliefs_of_one_view_clouds_with_base(runner, tmp_path) -> None:
+    """`batch --base`: a cloud scanned from one side is a relief in the batch too (its row printable, its
+    sidecar saying so); without it, the row says not printable (one side only), and the option is part of
+    what a rerun compares."""
+    import csv
+    import json
+
+    tm = read_mesh(MESHES / "trimesh_20mm-xyz-cube.stl")[0].to_trimesh()  # the cube seen across a corner: no grazing rim
+    pts = _one_view(tm, 30_000, np.array([1.0, 1.0, 1.0]) / np.sqrt(3))
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    np.savetxt(folder / "view.xyz", pts)
+    out = tmp_path / "out"
+    plain = invoke(runner, "batch", folder, "--profile", "generic-fff", "-o", out, "--no-pictures", "-j", "1", "-q")
+    with open(out / "summary.csv") as fh:
+        row = next(csv.DictReader(fh))
+    assert row["status"] == "not printable" and "one_view" in row["verdict"], (plain.output, row)
+    again = invoke(runner, "batch", folder, "--profile", "generic-fff", "-o", out, "--no-pictures", "-j", "1", "-q", "--base")
+    assert again.exit_code == 0, again.output
+    with open(out / "summary.csv") as fh:
+        row = next(csv.DictReader(fh))
+    assert row["status"] == "printable" and row["run"] != "skipped", row
+    sidecar = json.loads(next((out / "view").glob("*.json")).read_text())
+    assert sidecar["relief"]["points_left_out"] == 0 and sidecar["printable"]

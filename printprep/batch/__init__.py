@@ -58,7 +58,7 @@ def _sha256(path: Path) -> str:
 
 def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units: str = "mm", pictures: bool = True, quiet: bool = False,
               accept_truncated: bool = False, scheduler: str | None = None, cluster: str | None = None, send_inputs: bool = False,
-              force: bool = False) -> dict[str, Any]:
+              force: bool = False, base: bool = False) -> dict[str, Any]:
     """Run every input in ``folder``; returns ``{"rows", "html", "csv", "counts", "line"}``. Ctrl-C raises
     Cancelled after the summary of what finished is written."""
     from printprep.profiles import load_profile
@@ -71,7 +71,7 @@ def run_batch(folder: Path, *, profile: str, out_dir: Path, jobs: int = 2, units
     output_folder(out_dir)
     files = batch_inputs(folder)
     folders = output_folders(files)
-    options = {"units": units, "pictures": pictures, "accept_truncated": accept_truncated}
+    options = {"units": units, "pictures": pictures, "accept_truncated": accept_truncated, **({"base": True} if base else {})}
     summary = Summary(out_dir, profile=prof.id, folder=folder, total=len(files))
     tasks: list[FileTask] = []
     for f in files:

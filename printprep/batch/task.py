@@ -45,7 +45,7 @@ class FileTask:
     folder: str
     out_dir: str
     profile: PrinterProfile
-    options: dict[str, Any] = field(default_factory=dict)  # units, pictures, accept_truncated
+    options: dict[str, Any] = field(default_factory=dict)  # units, pictures, accept_truncated, base
     data: bytes | None = None  # the input's bytes, for workers without the shared folder
 
     @property
@@ -118,6 +118,7 @@ def _run(task: FileTask, src: Path, out_dir: Path, row: dict[str, Any], sha: str
         target.mkdir(exist_ok=True)
         result = run_job(Job(input=src, profile=task.profile, out_dir=target, units=opts.get("units", "mm"), pictures=opts.get("pictures", True),
                              command=f"printprep batch ({task.name})", accept_truncated=opts.get("accept_truncated", False),
+                             base=opts.get("base", False),
                              shown_as=task.path if task.data is not None else None, input_sha256=sha or None))
         row.update(
             status="printable" if result.printable else "not printable",

@@ -68,6 +68,7 @@ def batch(
     send_inputs: Annotated[bool, typer.Option("--send-inputs", help="Send each file's bytes to the workers and write their outputs "
                                              "here (for workers without the shared folder).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Run every file again (otherwise files whose outputs are up to date are skipped).")] = False,
+    base: Annotated[bool, typer.Option("--base", help="Clouds scanned from one side: make each a relief with a flat back (see mesh --base).")] = False,
 ) -> None:
     """Every cloud and mesh in a folder, in parallel: one summary page (HTML with thumbnails) and a CSV.
 
@@ -79,7 +80,8 @@ def batch(
         raise InputError(f"{folder}: not a folder")
     output_folder(output)
     summary = run_batch(folder, profile=profile, out_dir=output, jobs=jobs, units=units.value, pictures=pictures, quiet=quiet,
-                        accept_truncated=accept_truncated, scheduler=scheduler, cluster=cluster, send_inputs=send_inputs, force=force)
+                        accept_truncated=accept_truncated, scheduler=scheduler, cluster=cluster, send_inputs=send_inputs, force=force,
+                        base=base)
     out.print(summary["line"])
     out.print(f"wrote     {summary['html']}")
     out.print(f"wrote     {summary['csv']}")
