@@ -178,7 +178,8 @@ def test_a_real_one_view_scan_becomes_a_relief_with_a_flat_back(runner, tmp_path
 
 def test_a_view_from_above_is_a_relief_through_every_point() -> None:
     """Spot seen from above at an angle: the view whose closure by the minimum cut buried 481-874 points;
-    the relief holds every one, is printable, and its sheet is a height field (no face of it turns away)."""
+    the relief holds every one, is printable, its sheet is a height field (no face of it turns away), seen
+    along the camera's direction, so it has no fins thinner than its back."""
     from printprep.mca.one_view import make_relief
 
     tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
@@ -194,7 +195,8 @@ def test_a_view_from_above_is_a_relief_through_every_point() -> None:
     assert point_mesh_distance(out.mesh, pts).max() < 0.005 * tm.scale
     made = out.stats["relief"]
     view = np.array(made["direction"])
-    assert view @ direction > 0.9  # the direction the sheet faces is the camera's, found from the scan
+    assert view @ direction > 0.99  # the camera's direction, found from the scan (the rim's normal is 12 degrees off)
+    assert made["thin_share"] < 0.02  # no fins where the camera grazed the surface (along the rim's normal: 12%)
     v, f = out.mesh.vertices, out.mesh.faces[: made["sheet_faces"]]
     assert (np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]) @ view > 0).all()
     assert scan_check(out.stats["fidelity"]).passed and out.stats["fidelity"]["unscanned_share"] > 0.3

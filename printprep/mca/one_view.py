@@ -19,8 +19,8 @@ it, so they are thickened too.
 Under ``--base``, a cloud scanned from one side (``stats["one_view"]``, or one whose solid buries its
 points: ``wants_relief``) is made a relief (``make_relief``): the minimum cut's closure of such a cloud is a
 lid across its concavities that buries scanned points (the Stanford range scans, the milk carton), so the
-relief is built from the points themselves, seen along the view: the direction the scanned sheet faces (its
-vector area, which only its rim decides: the normal of the plane fitted to the opening), or the one given. The points are triangulated in the plane
+relief is built from the points themselves, seen along the view: near the normal of the plane fitted to the
+opening, the direction the scanned faces turn least away from (``view_direction``), or the one given. The points are triangulated in the plane
 across the view (Delaunay, 2D), the footprint carved from outside through wide triangles, and each point
 lifted back to its place: the sheet is a height field over the footprint, so it cannot cross itself, and
 every scanned point in the footprint is a vertex of it. Walls go straight back from the footprint's rim to
@@ -43,10 +43,14 @@ from printprep.mca.fidelity import fidelity, wide_faces
 from printprep.mca.tuning import (
     FIDELITY_MAX_SHARE,
     OPENING_SHARE,
+    RELIEF_FACING,
     RELIEF_HOLE,
     RELIEF_JITTER,
     RELIEF_LEFT_OUT,
     RELIEF_OUTSIDE,
+    RELIEF_THIN_SAMPLES,
+    RELIEF_VIEW_CANDIDATES,
+    RELIEF_VIEW_SPREAD,
     SHELL_CELL,
     SHELL_MAX_CELLS,
 )
@@ -112,8 +116,10 @@ def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: fl
         raise InputError("--base closes a 3D solid (alpha auto or --solid), not "
                          + ("a planar cloud (use --thickness)" if res.planar else "the paper's surface"))
     t = time.perf_counter()
-    facing = np.asarray(direction, dtype=np.float64) if direction is not None else view_direction(res.mesh, res.spacing)
-    mesh, made = relief(points, facing, res.spacing, back, mm_per_unit=mm_per_unit, name=res.mesh.name)
+    if direction is not None:
+        mesh, made = relief(points, np.asarray(direction, dtype=np.float64), res.spacing, back, mm_per_unit=mm_per_unit, name=res.mesh.name)
+    else:
+        mesh, made = _thicker_view(points, view_directions(res.mesh, res.spacing), res.spacing, back, mm_per_unit, res.mesh.name)
     made["direction_given"] = direction is not None
     fid = fidelity(points, res.spacing, mesh, made.pop("vertices_of"))
     area = face_areas(mesh.vertices, mesh.faces)
@@ -126,25 +132,74 @@ def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: fl
                                timings={**res.timings, "relief": time.perf_counter() - t})
 
 
-def view_direction(solid: Mesh, spacing: float) -> np.ndarray:
-    """(3,) the unit direction the scanned sheet of ``solid`` faces: its vector area (the sum of its faces'
-    area-weighted outward normals), which only its rim decides: the normal of the plane fitted to the opening."""
+def _thicker_view(points: np.ndarray, views: tuple[np.ndarray, np.ndarray], spacing: float, back: float, mm_per_unit: float,
+                  name: str) -> tuple[Mesh, dict[str, Any]]:
+    """The relief seen along the rim's normal or along the direction its faces turn least away from
+    (``view_directions``), whichever has the less surface thinner than its back (RELIEF_THIN_SAMPLES
+    samples): neither is the better on every scan (the least turned away is a camera's direction on samples
+    of a model, but on noisy range scans its faces' normals mislead: CGAL's b9, 22% -> 33%; the milk carton,
+    0.4% -> 6.7%). The rim's normal on a tie. ``made["thin_share"]``: the chosen view's share."""
+    from printprep.analysis.thickness import thickness
+
+    rim, seen = views
+    tried: list[tuple[float, int, Mesh, dict[str, Any]]] = []
+    for n in (rim, seen) if float(rim @ seen) < 1.0 - 1e-12 else (rim,):
+        mesh, made = relief(points, n, spacing, back, mm_per_unit=mm_per_unit, name=name, unflag=False)
+        share = thickness(Mesh(mesh.vertices * mm_per_unit, mesh.faces), min_wall_mm=back * mm_per_unit,
+                          samples=RELIEF_THIN_SAMPLES)["share_thin"]
+        tried.append((share, len(tried), mesh, made))
+    share, _, mesh, made = min(tried, key=lambda x: (x[0], x[1]))
+    mesh, made["jittered"] = _unflag(mesh, mm_per_unit)
+    made["thin_share"] = share
+    return mesh, made
+
+
+def view_directions(solid: Mesh, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rim, seen): unit directions the relief of ``solid``'s scanned sheet may be seen along. ``rim``: the
+    normal of the plane fitted to the opening (the sheet's vector area, the sum of its faces' area-weighted
+    outward normals, which only its rim decides). ``seen``: of it and RELIEF_VIEW_CANDIDATES directions
+    within RELIEF_VIEW_SPREAD of it, the one its scanned faces (not those bridging what was not scanned)
+    turn least area away from (facing it by under RELIEF_FACING), the nearest the rim's normal on a tie: a
+    camera's direction, from which faces seen at a grazing angle do not fold over in the height field into
+    fins thinner than a printer's wall (Spot seen from above along the rim's normal: 7.4% of the area turned
+    away, 12.4% of the relief's surface under 0.8 mm; along the direction found, 11.6 degrees off: 1.0% and
+    0.6%)."""
     sheet = scanned_sheet(solid, spacing)
     v, f = sheet.vertices, sheet.faces
-    total = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]).sum(axis=0)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    total = cross.sum(axis=0)
     norm = float(np.linalg.norm(total))
     if not norm > 0:
         raise InputError("--base: the scanned surface faces no direction (it is closed); mesh it without --base")
-    return np.asarray(total / norm)
+    rim = total / norm
+    scanned = ~wide_faces(sheet, spacing)
+    area = np.linalg.norm(cross[scanned], axis=1)
+    if not area.sum() > 0:
+        return rim, rim
+    unit = cross[scanned] / np.maximum(area, 1e-300)[:, None]
+    i = np.arange(RELIEF_VIEW_CANDIDATES) + 0.5  # a Fibonacci cap round the rim's normal
+    z = 1.0 - (1.0 - np.cos(np.radians(RELIEF_VIEW_SPREAD))) * i / RELIEF_VIEW_CANDIDATES
+    phi = np.pi * (1.0 + 5.0**0.5) * i
+    a = np.cross(rim, [1.0, 0.0, 0.0] if abs(rim[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    r = np.sqrt(1.0 - z * z)
+    candidates = np.vstack([rim, np.c_[r * np.cos(phi), r * np.sin(phi), z] @ np.vstack([a, np.cross(rim, a), rim])])
+    away = np.zeros(len(candidates))
+    for k in range(0, len(candidates), 64):  # (faces x 64) at a time
+        away[k:k + 64] = area @ (unit @ candidates[k:k + 64].T < RELIEF_FACING)
+    off_rim = np.arccos(np.clip(candidates @ rim, -1.0, 1.0))
+    best = int(np.argmin(away / area.sum() + 1e-3 * off_rim))
+    return rim, np.asarray(candidates[best] / np.linalg.norm(candidates[best]))
 
 
 def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: float, *, mm_per_unit: float = 1.0,
-           name: str = "") -> tuple[Mesh, dict[str, Any]]:
+           name: str = "", unflag: bool = True) -> tuple[Mesh, dict[str, Any]]:
     """The relief of ``points`` (n, 3) seen along ``direction``: the sheet through the points over their
     footprint, walls from its rim straight back, a flat back ``back`` behind the deepest point. The faces
     are the sheet's first (``["sheet_faces"]`` of them), then the walls and the back. Returns (closed mesh,
     {"direction", "back", "footprint_radius" (spacings), "points_left_out", "jittered": (vertices, the
-    largest move), "sheet_faces", "vertices_of": the points that are vertices, for ``fidelity``})."""
+    largest move), "sheet_faces", "vertices_of": the points that are vertices, for ``fidelity``}). ``unflag``:
+    False leaves out ``_unflag`` (for comparing views; "jittered" is then (0, 0.0))."""
     n = np.asarray(direction, dtype=np.float64)
     a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
@@ -173,7 +228,8 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
     walls = np.vstack([np.c_[rim[:, 1], rim[:, 0], copy[rim[:, 0]]], np.c_[rim[:, 1], copy[rim[:, 0]], copy[rim[:, 1]]]])
     faces = np.vstack([sheet, walls, copy[sheet][:, ::-1]])
     keep, faces = np.unique(faces, return_inverse=True)
-    mesh, jittered = _unflag(Mesh(vertices[keep], faces.reshape(-1, 3).astype(np.int64), name), mm_per_unit)
+    mesh = Mesh(vertices[keep], faces.reshape(-1, 3).astype(np.int64), name)
+    mesh, jittered = _unflag(mesh, mm_per_unit) if unflag else (mesh, (0, 0.0))
     return mesh, {"direction": n.tolist(), "back": back, "footprint_radius": multiple, "points_left_out": left_out,
                   "jittered": jittered, "sheet_faces": len(sheet), "vertices_of": used}
 

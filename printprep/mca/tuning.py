@@ -13,7 +13,7 @@ __all__ = [
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS",
-    "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_BACK_MM", "RELIEF_JITTER",
+    "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
 
@@ -95,6 +95,14 @@ RELIEF_LEFT_OUT = 0.005
 # wide triangles inside the footprint holding more area than a disc of this radius (spacings) are a hole the
 # view sees through (a torus from 45 degrees), carved; smaller ones (a scan's dropouts) are spanned
 RELIEF_HOLE = 10.0
+# the view is searched within this many degrees of the normal of the plane fitted to the opening, among this
+# many directions, for the one the scanned faces turn least area away from (facing it by under RELIEF_FACING):
+# the camera's direction, 6-12 degrees off the rim's normal for Spot from the side and from above and the
+# Stanford bunny from the front; the relief's surface under 0.8 mm 0.9 -> 0.2%, 12.4 -> 0.6%, 6.2 -> 0.2%
+RELIEF_VIEW_SPREAD = 35.0
+RELIEF_VIEW_CANDIDATES = 600
+RELIEF_FACING = 0.05
+RELIEF_THIN_SAMPLES = 4000  # surface samples the two views' reliefs are compared by (the share thinner than the back)
 RELIEF_BACK_MM = 1.0  # the flat back lies this far behind the deepest scanned point (mm; run: the profile's minimum wall if thicker)
 # every vertex is moved along the view by a random amount up to the first of these multiples of the
 # diagonal, then those of faces PyMeshLab's float test still flags by up to the next, and so on: its test
