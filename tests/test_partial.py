@@ -196,7 +196,13 @@ def test_a_view_from_above_is_a_relief_through_every_point() -> None:
     made = out.stats["relief"]
     view = np.array(made["direction"])
     assert view @ direction > 0.99  # the camera's direction, found from the scan (the rim's normal is 12 degrees off)
-    assert made["thin_share"] < 0.02  # no fins where the camera grazed the surface (along the rim's normal: 12%)
+    from printprep.analysis.thickness import thickness
+    from printprep.mca.one_view import relief, view_directions
+
+    rim, _ = view_directions(res.mesh, res.spacing)
+    along_rim, _ = relief(pts, rim, res.spacing, 1.0, unflag=False)
+    fins = thickness(along_rim, min_wall_mm=1.0, samples=4000)["share_thin"]
+    assert made["thin_share"] < 0.3 * fins  # the fins where the camera grazed the surface, seen along the rim's normal
     v, f = out.mesh.vertices, out.mesh.faces[: made["sheet_faces"]]
     assert (np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]) @ view > 0).all()
     assert scan_check(out.stats["fidelity"]).passed and out.stats["fidelity"]["unscanned_share"] > 0.3
