@@ -39,6 +39,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, QhullError
 
 from printprep.errors import BackendError, InputError
+from printprep.mca.delaunay import _circumradii
 from printprep.mca.fidelity import fidelity, wide_faces
 from printprep.mca.tuning import (
     FIDELITY_MAX_SHARE,
@@ -55,6 +56,7 @@ from printprep.mca.tuning import (
     SHELL_MAX_CELLS,
 )
 from printprep.mesh import Mesh, face_areas
+from printprep.validate import edge_topology
 
 if TYPE_CHECKING:
     from printprep.mca.algorithm import MCAResult
@@ -208,7 +210,7 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
         tri = Delaunay(uv)
     except QhullError as exc:
         raise InputError("--base: the scanned points seen along the view lie on a line; no relief can be made of them") from exc
-    radius, area = _circumradius(uv[tri.simplices])
+    radius, area, _, _ = _circumradii(uv, tri.simplices)  # (inf for a flat one)
     for multiple in RELIEF_OUTSIDE:  # the narrowest carving that keeps (nearly) every point in one piece
         sheet = _footprint(tri, radius > multiple * spacing, area, np.pi * (RELIEF_HOLE * spacing) ** 2, len(points))
         left_out = len(points) - len(np.unique(sheet))
@@ -232,16 +234,6 @@ def relief(points: np.ndarray, direction: np.ndarray, spacing: float, back: floa
     mesh, jittered = _unflag(mesh, mm_per_unit) if unflag else (mesh, (0, 0.0))
     return mesh, {"direction": n.tolist(), "back": back, "footprint_radius": multiple, "points_left_out": left_out,
                   "jittered": jittered, "sheet_faces": len(sheet), "vertices_of": used}
-
-
-def _circumradius(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(m,) the circumradius of each 2D triangle (m, 3, 2), inf for a flat one, and (m,) its area."""
-    a, b, c = (np.linalg.norm(tri[:, i] - tri[:, j], axis=1) for i, j in ((1, 2), (2, 0), (0, 1)))
-    d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = a * b * c / (4.0 * area)
-    return np.where(area > 0, r, np.inf), area
 
 
 def _footprint(tri: Any, wide: np.ndarray, area: np.ndarray, hole_area: float, n_points: int) -> np.ndarray:
@@ -282,10 +274,9 @@ def _footprint(tri: Any, wide: np.ndarray, area: np.ndarray, hole_area: float, n
 
 def _border(faces: np.ndarray) -> np.ndarray:
     """(k, 2) the edges used by one face only, as that face runs them."""
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = edges.min(axis=1) * (int(faces.max(initial=0)) + 1) + edges.max(axis=1)  # one integer per edge (row-wise unique
-    _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)  # took 3.9 s for 2.4M edges)
-    return edges[count[inverse] == 1]
+    topo = edge_topology(faces, int(faces.max(initial=0)) + 1)
+    once = topo["counts"][topo["face_of_halfedge_edge"]] == 1
+    return np.c_[faces.ravel(), np.roll(faces, -1, axis=1).ravel()][once]
 
 
 def _unflag(mesh: Mesh, mm_per_unit: float) -> tuple[Mesh, tuple[int, float]]:
