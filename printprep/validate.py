@@ -148,18 +148,18 @@ def scan_check(fidelity: dict[str, Any], mm_per_unit: float = 1.0) -> Check:
 
 def open_scan_check(stats: dict[str, Any], base: bool) -> Check | None:
     """A failed check for a cloud scanned from one side (``MCAResult.stats["one_view"]``) unless the user chose
-    what it becomes: closed across the opening (``--base``) or a shell (``--shell``, ``stats["shell"]``); None
+    what it becomes: a relief with a flat back (``--base``) or a shell (``--shell``, ``stats["shell"]``); None
     for any other cloud."""
     if not stats.get("one_view"):
         return None
     share = stats["fidelity"]["unscanned_share"]
     shell = stats.get("shell")
     how = (" (made a shell behind the scanned surface, as asked with --shell)" if shell
-           else " (closed across the opening, as asked with --base)" if base else "")
+           else " (made a relief with a flat back, as asked with --base)" if base else "")
     return Check(
         "one_view", bool(base or shell), 0 if base or shell else 1,
         f"scanned from one side: {share:.0%} of the closed surface spans what was not scanned" + how,
-        "give --base to close it across the opening (a relief, a bust) or --shell T for a shell T mm thick behind "
+        "give --base for a relief with a flat back (as for a bust) or --shell T for a shell T mm thick behind "
         "the scanned surface, or scan the other sides",
     )
 

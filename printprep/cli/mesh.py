@@ -120,7 +120,7 @@ def mesh(
         if one_view is not None and not one_view.passed:  # no lump is written for a one-sided scan
             warn(res.warnings)
             raise NotPrintable(f"{cloud}: {one_view.detail}; nothing was written. Try: printprep mesh {cloud} -o {output} --base "
-                               f"(closed across the opening: a relief, a bust), or printprep mesh {cloud} -o {output} --shell 2 "
+                               f"(a relief with a flat back, as for a bust), or printprep mesh {cloud} -o {output} --shell 2 "
                                "(a shell 2 mm thick behind the scanned surface)")
         write_mesh(part, output, kind)
     spec = res.spectrum

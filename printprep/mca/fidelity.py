@@ -66,7 +66,7 @@ def explain_open_scan(stats: dict[str, Any], warnings: list[str], extra: dict[st
     if stats.get("one_view"):
         warnings.append(
             f"the cloud looks like a scan from one side: {stats['fidelity']['unscanned_share']:.0%} of the closed surface spans "
-            "what was not scanned. Give --base to close it with a back across the opening (a relief, a bust), or --shell T "
+            "what was not scanned. Give --base for a relief with a flat back (as for a bust), or --shell T "
             "for a shell T mm thick behind the scanned surface"
         )
     elif stats.get("sealed_by_cut"):

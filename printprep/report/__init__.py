@@ -39,7 +39,7 @@ EXPLAIN = {
     "degenerate_faces": ("Faces with no area (collapsed to a line or a point).", "printprep repair removes them."),
     "duplicate_faces": ("The same face is stored more than once.", "printprep repair removes the copies."),
     "scan_fidelity": ("The solid does not keep to the scan: it buries scanned points (it bridges the part's concavities, as over an open scan).", "Compare alphas with printprep alphas --preview; scan the missing sides."),
-    "one_view": ("The scan covers one side of the part: the solid closes the rest with a back across the opening.", "Give --base to accept that closure (a relief, a bust), --shell T for a shell T mm thick behind the scanned surface, or scan the other sides."),
+    "one_view": ("The scan covers one side of the part: the solid closes the rest across the opening, a surface never scanned.", "Give --base for a relief, walls from the scan's rim to a flat back (a relief, a bust), --shell T for a shell T mm thick behind the scanned surface, or scan the other sides."),
     "size": ("The part is too small for the nozzle to draw (or its file is in other units).", "Give the file's units (--units) or a scale (--scale)."),
     "thin_walls": ("Much of the part is thinner than the printer can draw: a slicer drops such walls.", "Thicken it, scale it up, or use a finer nozzle."),
     "bed_contact": ("The part stands on very little: it may tip over.", "Orient it differently (--orient) or add a brim."),
