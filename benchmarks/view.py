@@ -2,8 +2,8 @@
 
 The server answers from its own threads; the geometry runs in the explorer's child process. From the start
 until the first mesh (auto) is done, /api/state is polled every 50 ms (its latency is printed). Then the
-slider is moved as a user moves it, to each rung of auto's ladder (solid, as the page starts) and to the
-median, the 75% quantile and the top of the spectrum with the paper's surface; for each move, the time from
+slider is moved as a user moves it, to each rung of auto's ladder (solid, as the page starts), half way
+between each two, and to the median, the 75% quantile and the top of the spectrum with the paper's surface; for each move, the time from
 the request until the page has the new mesh's bytes (what it draws) and until its figures are checked.
 
 Shapes: a torus (major radius 40 mm, minor 14 mm) and Spot (tests/data/meshes/c3d_spot.obj, scaled to
@@ -12,6 +12,9 @@ Shapes: a torus (major radius 40 mm, minor 14 mm) and Spot (tests/data/meshes/c3
     .venv/bin/python benchmarks/view.py --points 50000 --shapes torus spot
     .venv/bin/python benchmarks/view.py --points 270000 --shapes torus --no-moves
     .venv/bin/python benchmarks/view.py --report-points 50000 --shapes spot torus --no-moves --no-serve
+
+``--idle S``: wait S seconds after the first mesh before the first move, as a user looking at it does (the
+engine finds the minimum cut meanwhile, which the solid of every alpha below the sealing one is).
 
 ``--report-points N``: the size of the QA report (HTML with its pictures and 3D view, and its JSON) of
 `printprep run` on each shape sampled with N points (Spot 50k gives a part of about 100k faces).
@@ -76,7 +79,7 @@ def _move(port: int, alpha: str, solid: bool) -> tuple[float, float, int]:
         time.sleep(0.02)
 
 
-def run(shape: str, n: int, moves: bool) -> None:
+def run(shape: str, n: int, moves: bool, idle: float = 0.0) -> None:
     from printprep.view import Explorer, make_server
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,9 +106,12 @@ def run(shape: str, n: int, moves: bool) -> None:
         print(f"{shape} {n} points: first mesh (auto, {faces} faces) in {first:.1f} s; /api/state answered {len(ms)} times meanwhile: "
               f"median {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, max {ms.max():.0f} ms", flush=True)
         if moves:
+            time.sleep(idle)
             state = json.loads(_call(port, "GET", "/api/state"))
             marks = state["marks"]
-            targets = [(repr(a), True, f"rung {i + 1}") for i, a in enumerate(marks["rungs"])]
+            rungs = marks["rungs"]
+            targets = [(repr(a), True, f"rung {i + 1}") for i, a in enumerate(rungs)]
+            targets += [(repr((a + b) / 2), True, f"between rungs {i + 1} and {i + 2}") for i, (a, b) in enumerate(zip(rungs[:-1], rungs[1:], strict=True))]
             targets += [("median", False, "median, paper"), ("q0.75", False, "q0.75, paper"), (marks["max"], False, "spectrum top, paper")]
             print("| move | faces | drawn (s) | figures (s) |\n|---|---|---|---|")
             for alpha, solid, label in targets:
@@ -139,12 +145,13 @@ def main() -> None:
     ap.add_argument("--moves", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--serve", action=argparse.BooleanOptionalAction, default=True, help="measure the server (--no-serve: only --report-points)")
     ap.add_argument("--report-points", type=int, default=0)
+    ap.add_argument("--idle", type=float, default=0.0, help="seconds between the first mesh and the first move (a user looking at it)")
     a = ap.parse_args()
     import pymeshlab  # noqa: F401  - as the command does, before any thread
 
     if a.serve:
         for shape in a.shapes:
-            run(shape, a.points, a.moves)
+            run(shape, a.points, a.moves, a.idle)
     if a.report_points:
         print("| input | part faces | 3D view faces | report HTML | report JSON |\n|---|---|---|---|---|")
         for shape in a.shapes:

@@ -594,3 +594,59 @@ def test_auto_alpha_comes_down_to_where_the_carving_seals() -> None:
     assert leak < (1 - PLATEAU_TOLERANCE) * rungs[-1]["volume"] <= sealed
     p99, _ = _check_solid(res, truth, pts, volume_rel=0.01)
     assert p99 < 0.004
+
+
+def _torus(n: int, seed: int) -> tuple[np.ndarray, object]:
+    import trimesh
+
+    truth = trimesh.creation.torus(40, 14, major_sections=256, minor_sections=128)
+    return trimesh.sample.sample_surface(truth, n, seed=seed)[0], truth
+
+
+@pytest.mark.parametrize(("n", "seed"), [(10_000, 2), (20_000, 6)])
+def test_a_singular_edge_on_the_convex_hull_is_mended_not_dug_into(n: int, seed: int) -> None:
+    """Round a singular edge between two points of the convex hull the exterior is an empty run, though solid
+    simplices hold both hull facets there: the inner empty run is filled. Without it, make_manifold carved the
+    smaller solid run, and went on digging to the tube's core (these samples: the surface up to 8.1% and 8.7%
+    of the diagonal from the torus, in 90 and 234 rounds)."""
+    pts, truth = _torus(n, seed)
+    rounds = Counter()
+    original = manifold_repair._singular
+
+    def counted(*args: object) -> object:
+        rounds["n"] += 1
+        return original(*args)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(manifold_repair, "_singular", counted)
+        res = mesh_cloud(pts)
+    p99, _ = _check_solid(res, truth, pts, volume_rel=0.005)
+    assert p99 < 0.002 and rounds["n"] <= 12  # (0.071% and 0.031%, in 5 and 7 rounds)
+
+
+def test_a_solid_where_the_carving_leaks_is_the_cut_and_at_autos_alpha_is_autos() -> None:
+    """Below the alpha where auto's carving seals, the carving leaks into the part and leaves a crust; the
+    solid there is the minimum cut's, found once per cloud and built without carving the crust. At auto's own
+    alpha, ``--solid`` gives auto's surface, face for face (pockets and creases included)."""
+    pts, _ = _torus(6_000, 1)
+    an = analyse(pts)
+    auto = extract(an)
+    faces = lambda r: {tuple(f) for f in np.sort(r.point_index[r.mesh.faces], axis=1)}  # noqa: E731
+    again = extract(an, alpha=float(auto.alpha), solid=True)
+    assert faces(again) == faces(auto) and again.stats["simplices_in_pockets"] == auto.stats["simplices_in_pockets"]
+    leaking = [r["alpha"] for r in auto.stats["ladder"] if r["alpha"] < auto.alpha]
+    assert leaking
+    assert S.find_cut(an) and an.cut is not None
+    built = Counter()
+    original = S.algorithm.make_manifold
+
+    def counted(*args: object, **kwargs: object) -> object:
+        built["carved" if kwargs.get("carved") else "cut"] += 1
+        return original(*args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(S.algorithm, "make_manifold", counted)
+        mp.setattr(S.algorithm, "cut_solid", lambda *a: pytest.fail("the cut is found once per cloud"))
+        res = extract(an, alpha=leaking[0], solid=True)
+    assert built == {"cut": 1} and res.stats["sealed_by_cut"]
+    assert res.stats["fidelity"]["points_off"] == 0 and validate(res.mesh).printable

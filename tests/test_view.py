@@ -316,6 +316,7 @@ def test_the_page_draws_remeshes_and_writes_what_the_command_line_writes(served,
     canvas = browser.find_element("css selector", "#view canvas")
     assert _drawn_pixels(browser, canvas) > 2000  # the part is drawn
     first = browser.find_element("id", "f-faces").text
+    first_command = browser.find_element("id", "command").text
     rungs = _wait(browser, "var b = document.querySelectorAll('#marks button.rung'); return b.length >= 2 ? b.length : 0")
     button = browser.find_elements("css selector", "#marks button.rung")[int(rungs) - 1]
     alpha = button.get_attribute("data-alpha")
@@ -325,10 +326,11 @@ def test_the_page_draws_remeshes_and_writes_what_the_command_line_writes(served,
                    f"document.getElementById('f-alpha').textContent.startsWith('{alpha}')")
     faces = int(browser.find_element("id", "f-faces").text.replace(",", ""))
     command = browser.find_element("id", "command").text
-    assert f"--alpha {alpha}" in command and str(faces) != first.replace(",", "")
+    # (the kitten's surface at its top rung is auto's, face for face: both carve its pockets; the count changes below)
+    assert f"--alpha {alpha}" in command and f"--alpha {alpha}" not in first_command
     cli_file, cli_out = _cli_mesh(runner, command, tmp)
+    cli_bytes = cli_file.read_bytes()  # (the next command writes the same file)
     assert faces == _faces_line(cli_out)
-    assert _drawn_pixels(browser, canvas) != before  # the new mesh is drawn
     # the slider itself, moved with the keyboard to the spectrum's top: the page meshes what it then shows
     from selenium.webdriver.common.keys import Keys
 
@@ -339,7 +341,9 @@ def test_the_page_draws_remeshes_and_writes_what_the_command_line_writes(served,
     moved = browser.find_element("id", "command").text
     assert f"--alpha {top}" in moved and float(top) == pytest.approx(spectrum_top(port), rel=1e-5)
     _, top_out = _cli_mesh(runner, moved, tmp)
-    assert int(browser.find_element("id", "f-faces").text.replace(",", "")) == _faces_line(top_out)
+    top_faces = int(browser.find_element("id", "f-faces").text.replace(",", ""))
+    assert top_faces == _faces_line(top_out) and top_faces != int(first.replace(",", ""))  # the figures follow the mesh
+    assert _drawn_pixels(browser, canvas) != before  # the new mesh is drawn
     browser.find_element("css selector", f"#marks button[data-alpha='{alpha}']").click()  # back to the rung, for the export
     _wait(browser, "var p = window.printprepPage; return p.shownJob === p.wantedJob && "
                    f"document.getElementById('f-alpha').textContent.startsWith('{alpha}')")
@@ -348,7 +352,7 @@ def test_the_page_draws_remeshes_and_writes_what_the_command_line_writes(served,
     name.send_keys("from-page.stl")
     browser.find_element("id", "write").click()
     _wait(browser, "return document.getElementById('wrote').textContent.startsWith('wrote')")
-    assert (tmp / "from-page.stl").read_bytes() == cli_file.read_bytes()
+    assert (tmp / "from-page.stl").read_bytes() == cli_bytes
 
 
 @needs_browser

@@ -30,7 +30,7 @@ auto``) carve, refine, repair and uncover, so that the surface is a closed, outw
 by construction.
 """
 
-from printprep.mca.algorithm import Analysis, MCAResult, analyse, extract, mesh_cloud, uses_solid
+from printprep.mca.algorithm import Analysis, MCAResult, analyse, extract, find_cut, mesh_cloud, uses_solid
 from printprep.mca.boundary import (
     boundary_facets,
     boundary_normals,
@@ -63,7 +63,7 @@ from printprep.mca.tuning import (
 from printprep.mca.uncover import uncover
 
 __all__ = [
-    "MCAResult", "Analysis", "analyse", "extract", "uses_solid", "mesh_cloud", "prepare_points", "check_memory",
+    "MCAResult", "Analysis", "analyse", "extract", "find_cut", "uses_solid", "mesh_cloud", "prepare_points", "check_memory",
     "carve", "paper_solid", "solid_components", "drop_small_regions", "pockets", "creases", "make_manifold", "VertexStar",
     "uncover", "boundary_facets", "boundary_normals", "outward_normals", "singular_edges", "singular_vertices",
     "written_points", "compact",

@@ -33,7 +33,7 @@ import numpy as np
 
 from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
-from printprep.mca.alpha import Spectrum, compared_alphas, resolve_alpha, rule_of, spectrum
+from printprep.mca.alpha import Spectrum, auto_alpha, compared_alphas, resolve_alpha, rule_of, spectrum
 from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_normals_after, compact, written_points
 from printprep.mca.creases import creases
 from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
@@ -55,6 +55,7 @@ from printprep.mca.tuning import (
     FIDELITY_MAX_SHARE,
     ONE_VIEW_SHARE,
     PLANAR_TOLERANCE,
+    PLATEAU_TOLERANCE,
     POCKET_DEPTH,
     POCKET_MOUTH,
     POCKET_RUNGS,
@@ -68,7 +69,7 @@ from printprep.mca.tuning import (
 from printprep.mca.uncover import uncover
 from printprep.mesh import Mesh
 
-__all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside"]
+__all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside", "find_cut"]
 
 Progress = Callable[[str], None]
 T = TypeVar("T")
@@ -127,6 +128,8 @@ class Analysis:
     gap: np.ndarray | None = None
     sides: tuple[np.ndarray, np.ndarray] | None = None
     star: VertexStar | None = None
+    sealing_alpha: float | None = None  # where auto's carving sealed (``sealed_at``), once found
+    cut: tuple[np.ndarray, np.ndarray] | None = None  # (the minimum cut's solid, points joined; the oriented normals): any alpha's
 
 
 @contextmanager
@@ -238,11 +241,15 @@ def extract(
     with _timed(timings, "alpha"):  # step 3: alpha from the spectrum
         say("choosing alpha")
         value, rule_name, extra, proposed = _choose_alpha(an, rule, solid_rule)
-    sealing = False
+    sealing = leaks = False
     if solid_rule:
-        sealing = _seals(an, value, rule_name) if seal is None else (seal and an.tri.dim == 3)
-    built = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold, thickness, name, timings, say)
-    if seal is None and "fidelity" in built[3]:
+        if rule_name == "auto" and an.tri.dim == 3 and extra.get("plateau"):
+            an.sealing_alpha = value
+        leaks = rule_name != "auto" and seal is None and _leaks(an, value)
+        sealing = (leaks and _planes_hold(an)) or _seals(an, value, rule_name) if seal is None else (seal and an.tri.dim == 3)
+    built = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold, thickness, name, timings, say,
+                   leaks=leaks)
+    if seal is None and "fidelity" in built[3] and not (leaks and sealing):  # a leaking carve is a crust: the cut stands
         # The cut is for clouds with openings (they sealed only above DENSE_MULTIPLE spacings), and for clouds that
         # carving sealed but whose scanned points it buried or dropped (a mug's floor with its bottom unscanned).
         # Each is compared with the other method's solid, and the one that keeps more scanned points on its surface
@@ -277,12 +284,18 @@ def extract(
 # -- the steps ---------------------------------------------------------------------------------------
 def _build(
     an: Analysis, value: float, rule_name: str, solid_rule: bool, sealing: bool, proposed: Any, hole_threshold: float,
-    region_threshold: float | None, thickness: float | None, name: str, timings: dict[str, float], say: Progress,
+    region_threshold: float | None, thickness: float | None, name: str, timings: dict[str, float], say: Progress, leaks: bool = False,
 ) -> tuple[np.ndarray, Mesh, np.ndarray, dict[str, Any], list[str]]:
-    """Steps 4 and 5 for one alpha: (mask, mesh, the mesh's vertices' input indices, stats, warnings)."""
+    """Steps 4 and 5 for one alpha: (mask, mesh, the mesh's vertices' input indices, stats, warnings). Any rule's
+    solid on a cloud auto sealed as dense, at an alpha where the carving does not leak, gets auto's pockets and creases
+    (a 50k-point torus at 13 spacings: carved plainly, make_manifold dug for its 1,000 rounds and left 3 singular
+    edges, 8 s; with the pockets, 1,943 flips, 2.9 s)."""
     with _timed(timings, "manifold"):  # step 4: the kept simplices
         if solid_rule:
-            dense = rule_name == "auto" and an.tri.dim == 3 and _dense(an, value)
+            if rule_name == "auto":
+                dense = an.tri.dim == 3 and _dense(an, value)
+            else:  # a cloud auto's carving sealed within DENSE_MULTIPLE spacings is dense at any alpha that does not leak
+                dense = an.tri.dim == 3 and not leaks and an.sealing_alpha is not None and _dense(an, an.sealing_alpha)
             say("sealing the unscanned openings (minimum cut)" if sealing else "carving the solid and resolving singular edges and vertices")
             mask, facets, stats = _solid(an, value, dense and not sealing, proposed, region_threshold, sealing)
         else:
@@ -326,7 +339,7 @@ def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[fl
     if solid_rule and an.tri.dim == 3 and an.gap is None:  # analysed without carving in mind
         an.gap, an.sides = _ahead(an.tri)
     # the pockets of the alpha auto's plateau proposes are carved while its regions are counted
-    early = functools.partial(_pockets_and_normals, an) if solid_rule and rule == "auto" and an.tri.dim == 3 else None
+    early = functools.partial(_dense_pockets, an) if solid_rule and rule == "auto" and an.tri.dim == 3 else None
     value, rule_name, extra = resolve_alpha(rule, an.tri, an.dual, an.spec, an.spacing, early)
     proposed = extra.pop("early", None)
     return value, rule_name, extra, proposed
@@ -336,6 +349,41 @@ def _seals(an: Analysis, alpha: float, rule_name: str) -> bool:
     """Whether the auto rule seals by a minimum cut: a 3D cloud that carving sealed only above DENSE_MULTIPLE
     spacings (unscanned openings) and whose neighbourhoods are mostly flat (its tangent planes hold)."""
     return rule_name == "auto" and an.tri.dim == 3 and not _dense(an, alpha) and _planes_hold(an)
+
+
+def _leaks(an: Analysis, alpha: float) -> bool:
+    """Whether carving at ``alpha`` leaks into the part: its volume short of the one auto's carving sealed
+    (``auto_alpha``, found once per cloud) by more than the plateau's tolerance. The solid there is the minimum
+    cut's, not a crust (a 50k-point torus at 2-5 spacings: a crust of 8-190 mm^3 against the solid's 154,690,
+    which make_manifold took 18-48 s over before the cut replaced it)."""
+    if an.tri.dim != 3:
+        return False
+    if an.sealing_alpha is None:
+        choice = auto_alpha(an.tri, an.dual, an.spacing, an.spec)
+        if not choice.plateau:
+            return False
+        an.sealing_alpha = choice.alpha
+    size = an.tri.size
+    return bool(size[carve(an.dual, alpha)].sum() < (1 - PLATEAU_TOLERANCE) * size[carve(an.dual, an.sealing_alpha)].sum())
+
+
+def find_cut(an: Analysis) -> bool:
+    """Find the minimum cut's solid (``Analysis.cut``) of a cloud whose tangent planes hold, ahead of an alpha
+    where the carving leaks (its solid is the cut's): ``printprep view`` finds it while the page is idle.
+    Whether there is one."""
+    if an.tri.dim == 3 and _planes_hold(an):
+        _cut(an)
+    return an.cut is not None
+
+
+def _cut(an: Analysis) -> tuple[np.ndarray, np.ndarray]:
+    """(the minimum cut's solid with its points joined, the oriented normals it was cut by): the same at every
+    alpha, found once per cloud."""
+    if an.cut is None:
+        an.star = VertexStar(an.tri) if an.star is None else an.star
+        oriented = oriented_normals(an.tri)
+        an.cut = join_points(an.tri, cut_solid(an.tri, an.dual, oriented, an.star), an.star), oriented
+    return an.cut
 
 
 def _solid(
@@ -348,17 +396,14 @@ def _solid(
     stats: dict[str, Any] = {}
     normals = None
     if sealing:
-        an.star = VertexStar(tri) if an.star is None else an.star
-        oriented = oriented_normals(tri)
-        mask = join_points(tri, cut_solid(tri, dual, oriented, an.star), an.star)
+        mask, oriented = _cut(an)
         normals = (oriented, np.ones(len(oriented), bool))  # for uncover's normal test, at the dense depth
         stats["sealed_by_cut"] = True
     else:
         mask = carve(dual, alpha)
     if dense:
-        step = proposed[1] if proposed is not None and proposed[0] == alpha else _pockets_and_normals(an, alpha)
-        assert step is not None  # (a dense cloud's)
-        pocket, sums = step
+        step = proposed[1] if proposed is not None and proposed[0] == alpha else None
+        pocket, sums = _pockets_and_normals(an, alpha) if step is None else step
         carved, mask = mask, mask & ~pocket
         # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
         normals = outward_normals(tri, boundary_normals_after(tri, sums, carved, mask))
@@ -429,11 +474,14 @@ def _dense(an: Analysis, alpha: float) -> bool:
     return alpha <= DENSE_MULTIPLE * an.spacing
 
 
-def _pockets_and_normals(an: Analysis, alpha: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """(pockets, the carved solid's boundary normals) of a dense cloud at ``alpha``; None for a sparse one.
-    The normals and the vertex star (``an.star``) are built on the other core while the pockets are carved."""
-    if not _dense(an, alpha):
-        return None
+def _dense_pockets(an: Analysis, alpha: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """``_pockets_and_normals`` at an alpha within DENSE_MULTIPLE spacings (a dense cloud's), else None."""
+    return _pockets_and_normals(an, alpha) if _dense(an, alpha) else None
+
+
+def _pockets_and_normals(an: Analysis, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """(pockets, the carved solid's boundary normals) at ``alpha``. The normals and the vertex star
+    (``an.star``) are built on the other core while the pockets are carved."""
     tri = an.tri
     rungs = [m * an.spacing for m in POCKET_RUNGS if m * an.spacing < alpha]
     carved = carve(an.dual, alpha)

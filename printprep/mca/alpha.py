@@ -257,11 +257,12 @@ def rule_of(alpha: str | float) -> str | float:
 
 
 def compared_alphas(rule: str | float, spacing: float) -> tuple[float, float]:
-    """(lo, hi): the alphas a rule carves at, for ``Dual.prepare_escape``."""
+    """(lo, hi): the alphas a rule carves at, for ``Dual.prepare_escape``: a radius's solid is compared with
+    auto's (whether its carving leaks), so it covers auto's too."""
     if rule == "auto":
         return AUTO_ESCAPE[0] * spacing, AUTO_ESCAPE[1] * spacing
     if isinstance(rule, float):
-        return rule, rule
+        return min(rule, AUTO_ESCAPE[0] * spacing), max(rule, AUTO_ESCAPE[1] * spacing)
     return 0.0, np.inf
 
 

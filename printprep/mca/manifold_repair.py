@@ -162,8 +162,13 @@ def _flip_around(
     tot_solid = np.bincount(g_elem[g_solid], weights=g_vol[g_solid], minlength=k)
     finite_empty = ~g_solid & ~g_hull
     tot_empty = np.bincount(g_elem[finite_empty], weights=g_vol[finite_empty], minlength=k)
-    n_inf = np.bincount(g_elem[~g_solid & g_hull], minlength=k)
-    cost_fill = np.where(n_inf >= 2, np.inf, np.where(n_inf == 1, tot_empty, tot_empty - big_empty))
+    # An element on the convex hull has the exterior round it: one empty run of infinite volume, however many
+    # runs touch it from inside (near a point of a convex body the outside is connected), also when solid simplices
+    # hold both hull facets at it. Every other empty run there may be filled. Counted as separate runs, or missing,
+    # the exterior made a singular edge between two hull points unfillable and the carving dug through the part
+    # (a 50k-point torus: 662 simplices to the tube's core over 300 rounds; with the exterior, 6 rounds).
+    on_hull = np.bincount(e_of, weights=hull_run, minlength=k) > 0
+    cost_fill = np.where(on_hull, tot_empty, tot_empty - big_empty)
     # the run kept at each element: its largest (first largest on ties)
     keep = np.zeros(len(g_vol), bool)
     for state, big in ((True, big_solid), (False, big_empty)):
@@ -171,6 +176,8 @@ def _flip_around(
         cand = sel[g_vol[sel] == big[g_elem[sel]]]
         _, first = np.unique(g_elem[cand], return_index=True)
         keep[cand[first]] = True
+    empty_runs = ~g_solid
+    keep[empty_runs] = g_hull[empty_runs] | (keep[empty_runs] & ~on_hull[g_elem[empty_runs]])  # the exterior is kept
     cost_carve = tot_solid - big_solid
     # hysteresis: an option that would undo an earlier flip is never the cheaper one
     undo = ~keep[group] & (flipped[t_of] > 0)
@@ -190,7 +197,7 @@ def _flip_around(
         again = ~keep[group] & (flipped[t_of] >= 2)
         again_carve = np.bincount(e_of, weights=again & solid[t_of], minlength=k) > 0
         again_fill = np.bincount(e_of, weights=again & ~solid[t_of] & ~tri.flat[t_of], minlength=k) > 0
-        fill = np.where(again_carve & ~again_fill & (n_inf < 2), True, np.where(again_fill & ~again_carve, False, fill))
+        fill = np.where(again_carve & ~again_fill, True, np.where(again_fill & ~again_carve, False, fill))
     single_solid_run = tot_solid - big_solid == 0  # carving would change nothing
     if mode in ("min", "free"):  # where only one side can act, it acts
         fill |= single_solid_run & np.isfinite(cost_fill)

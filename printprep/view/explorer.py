@@ -28,6 +28,7 @@ __all__ = ["Explorer", "Job", "KEEP", "RULES"]
 KEEP = 8  # meshes kept for the page (the latest ones); an older one is meshed again when asked for
 RULES = ("auto", "median", "all-points", "one-region")  # the marks on the slider besides the ladder's rungs
 SLIDER_STEPS = 1000
+IDLE = 0.5  # s without a request before the engine works ahead (``_find_cut``)
 
 
 @dataclass
@@ -311,8 +312,13 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
     def show(part: Mesh) -> None:
         conn.send(("part", part))
 
+    ahead = False  # the minimum cut looked for ahead, once the page first fell idle
     while True:
         try:
+            if analysis is not None and not ahead and not conn.poll(IDLE):
+                ahead = True
+                _find_cut(analysis)
+                continue
             request = conn.recv()
         except (EOFError, OSError):
             return
@@ -331,6 +337,18 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
 
             traceback.print_exc()
             conn.send(("failed", f"internal error ({type(exc).__name__}); see the terminal"))
+
+
+def _find_cut(an: Any) -> None:
+    """The solid of the alphas where the carving leaks, found while the page is idle (4-7 s for 50k points),
+    so that a move below the sealing alpha answers in under a second; a failure here is met again, and
+    reported, when such an alpha is asked for."""
+    from printprep.mca.algorithm import find_cut
+
+    try:
+        find_cut(an)
+    except (PrintprepError, MemoryError):
+        pass
 
 
 def _prepare(source: Path, factor: float, max_points: int | None, voxel: float | None, say: Any) -> tuple[Any, dict[str, Any]]:
