@@ -129,6 +129,7 @@ class Analysis:
     sides: tuple[np.ndarray, np.ndarray] | None = None
     star: VertexStar | None = None
     sealing_alpha: float | None = None  # where auto's carving sealed (``sealed_at``), once found
+    noise: float | None = None  # the scan's noise (``tangent_planes.noise_level``), once measured
     cut: tuple[np.ndarray, np.ndarray] | None = None  # (the minimum cut's solid, points joined; the oriented normals): any alpha's
 
 
@@ -409,7 +410,8 @@ def _solid(
         normals = outward_normals(tri, boundary_normals_after(tri, sums, carved, mask))
         # the clearance clears the scan's noise too: at 0.1 spacings, noise of 0.15 spacings (a torus, 270k points,
         # 0.02% of the diagonal) had creases peel 272k tetrahedra off and make_manifold flip 52k back
-        clearance = max(CREASE_CLEARANCE * an.spacing, CREASE_NOISE * noise_level(tri))
+        an.noise = noise_level(tri) if an.noise is None else an.noise
+        clearance = max(CREASE_CLEARANCE * an.spacing, CREASE_NOISE * an.noise)
         mask, creased = creases(tri, mask, normals, clearance=clearance, reach=CREASE_REACH * an.spacing,
                                 max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
         stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
