@@ -128,7 +128,7 @@ class Analysis:
     gap: np.ndarray | None = None
     sides: tuple[np.ndarray, np.ndarray] | None = None
     star: VertexStar | None = None
-    sealing_alpha: float | None = None  # where auto's carving sealed (``sealed_at``), once found
+    sealing_alpha: float | None = None  # auto's alpha, where its carving sealed (a plateau), once found
     noise: float | None = None  # the scan's noise (``tangent_planes.noise_level``), once measured
     cut: tuple[np.ndarray, np.ndarray] | None = None  # (the minimum cut's solid, points joined; the oriented normals): any alpha's
 
