@@ -650,3 +650,25 @@ def test_a_solid_where_the_carving_leaks_is_the_cut_and_at_autos_alpha_is_autos(
         res = extract(an, alpha=leaking[0], solid=True)
     assert built == {"cut": 1} and res.stats["sealed_by_cut"]
     assert res.stats["fidelity"]["points_off"] == 0 and validate(res.mesh).printable
+
+
+def test_the_cut_votes_each_point_in_front_and_behind_it() -> None:
+    """``seal._front_and_behind``: for each point, the first tetrahedron round it (in the vertex star's order)
+    whose centroid lies furthest along the point's normal, and the first furthest against it, as a plain
+    loop over the points finds them."""
+    from printprep.mca import seal
+
+    pts = sphere_points(1500, seed=3)
+    an = analyse(pts)
+    star = manifold_repair.VertexStar(an.tri)
+    normals = seal.oriented_normals(an.tri)
+    front, behind = seal._front_and_behind(an.tri, normals, star)
+    tri = an.tri
+    want_front, want_behind = [], []
+    for v in range(len(tri.coords)):
+        tets = star.order[star.ptr[v]:star.ptr[v + 1]]
+        d = tri.coords[tri.simplices[tets]].mean(axis=1) - tri.coords[v]
+        along = np.where(tri.flat[tets], 0.0, (d / np.linalg.norm(d, axis=1, keepdims=True)) @ normals[v])
+        want_front.append(tets[np.argmax(along)])
+        want_behind.append(tets[np.argmin(along)])
+    assert np.array_equal(front, want_front) and np.array_equal(behind, want_behind)

@@ -118,15 +118,20 @@ def _front_and_behind(tri: Triangulation, normals: np.ndarray, star: VertexStar)
     """For each point, the tetrahedron round it furthest along its normal (in front) and against it (behind)."""
     n = len(tri.coords)
     lengths = np.diff(star.ptr)
-    owner = np.repeat(np.arange(n), lengths)
+    owner = np.repeat(np.arange(n), lengths)  # (the star lists each point's tetrahedra together, points in order)
     tets = star.order
-    corners = tri.coords[tri.simplices[tets]]
-    direction = corners.mean(axis=1) - tri.coords[owner]
+    centroid = tri.coords[tri.simplices].mean(axis=1)  # per tetrahedron, then indexed: not (4n, 4, 3) corners
+    direction = centroid[tets] - tri.coords[owner]
     direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
     along = np.einsum("ij,ij->i", direction, normals[owner])
     along = np.where(tri.flat[tets], 0.0, along)
-    by_max = np.lexsort((-along, owner))
-    by_min = np.lexsort((along, owner))
-    starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    has = lengths > 0
-    return tets[by_max[starts[has]]], tets[by_min[starts[has]]]
+    starts = star.ptr[:-1][lengths > 0]
+    # the first tetrahedron of largest (smallest) ``along`` in each point's run: two lexsorts took 2.9 s at 50k points
+    return tets[_first_at(along, owner, np.maximum.reduceat(along, starts))], tets[_first_at(along, owner, np.minimum.reduceat(along, starts))]
+
+
+def _first_at(values: np.ndarray, owner: np.ndarray, extreme: np.ndarray) -> np.ndarray:
+    """Index of the first entry of each owner's run (owners sorted, ``extreme`` one per run) equal to its extreme."""
+    run = np.r_[0, np.cumsum(owner[1:] != owner[:-1])]  # the run of each entry
+    hit = np.flatnonzero(values == extreme[run])
+    return hit[np.r_[True, run[hit[1:]] != run[hit[:-1]]]]
