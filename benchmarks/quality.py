@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/quality.py c3d_spot.obj 20000 1 2 3 4 5 6 7 8 9 10 11 12 13 14
     .venv/bin/python benchmarks/quality.py trimesh_20mm-xyz-cube.stl 50000 1 2 3 --noise 0.0002
+    .venv/bin/python benchmarks/quality.py torus 20000 1 2 3 4 5 6    # generated: major radius 40 mm, minor 14 mm
 
 For each sampling seed: `surface_sample` (as the tests do), `mesh_cloud` with the defaults, then
 - p99, max: 99th percentile and maximum distance from 10k samples of the output surface (trimesh,
@@ -38,7 +39,13 @@ def one(name: str, n: int, seed: int, noise: float) -> dict:
 
     from conftest import surface_sample
 
-    pts, truth = surface_sample(name, n, seed=seed, noise=noise)
+    if name == "torus":  # a shape of another kind, generated: genus 1, much of it on the convex hull
+        truth = trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
+        pts = trimesh.sample.sample_surface(truth, n, seed=seed)[0]
+        if noise:
+            pts = pts + np.random.default_rng(seed + 1).normal(scale=noise * truth.scale, size=pts.shape)
+    else:
+        pts, truth = surface_sample(name, n, seed=seed, noise=noise)
     res = mesh_cloud(pts)
     out = res.mesh.to_trimesh()
     sample, _ = trimesh.sample.sample_surface(out, 10_000, seed=5)
@@ -54,12 +61,13 @@ def one(name: str, n: int, seed: int, noise: float) -> dict:
         "worst": round(float(far.max()), 3),
         "watertight": bool(out.is_watertight),
         "multiple": round(float(res.alpha / res.spacing), 2),
+        "flipped": int(res.stats.get("simplices_flipped", 0)),
     }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mesh", help="a file in tests/data/meshes")
+    ap.add_argument("mesh", help="a file in tests/data/meshes, or torus")
     ap.add_argument("points", type=int)
     ap.add_argument("seeds", type=int, nargs="+")
     ap.add_argument("--noise", type=float, default=0.0, help="Gaussian sigma, a share of the diagonal")
