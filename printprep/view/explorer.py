@@ -340,7 +340,7 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
 
 
 def _find_cut(an: Any) -> None:
-    """The solid of the alphas where the carving leaks, found while the page is idle (4-7 s for 50k points),
+    """The solid of the alphas where the carving leaks, found while the page is idle (2-5 s for 50k points),
     so that a move below the sealing alpha answers in under a second; a failure here is met again, and
     reported, when such an alpha is asked for."""
     from printprep.mca.algorithm import find_cut
