@@ -246,8 +246,11 @@ def extract(
     if solid_rule:
         if rule_name == "auto" and an.tri.dim == 3 and extra.get("plateau"):
             an.sealing_alpha = value
-        leaks = rule_name != "auto" and seal is None and _leaks(an, value)
-        sealing = (leaks and _planes_hold(an)) or _seals(an, value, rule_name) if seal is None else (seal and an.tri.dim == 3)
+        if seal is not None:
+            sealing = seal and an.tri.dim == 3
+        else:
+            leaks = rule_name != "auto" and _leaks(an, value)
+            sealing = (leaks and _planes_hold(an)) or _seals(an, value, rule_name)
     built = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold, thickness, name, timings, say,
                    leaks=leaks)
     if seal is None and "fidelity" in built[3] and not (leaks and sealing):  # a leaking carve is a crust: the cut stands
