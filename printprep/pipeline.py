@@ -90,7 +90,7 @@ def load_part(
             mca = make_shell(mca, points, shell / factor)
             info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
             info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
-        elif base is not None and (wants_relief(mca.stats) or base_normal is not None):
+        elif base is not None and wants_relief(mca.stats, base_normal):
             if progress:
                 progress("closing the scan with walls to a flat back")
             mca = make_relief(mca, points, base / factor, factor, direction=base_normal)

@@ -107,7 +107,7 @@ def mesh(
         if shell is not None:
             status(f"making a shell {shell:g} mm thick behind the scanned surface")
             res = make_shell(res, points, shell / factor)
-        elif base and (wants_relief(res.stats) or facing is not None):
+        elif base and wants_relief(res.stats, facing):
             status("closing the scan with walls to a flat back")
             res = make_relief(res, points, RELIEF_BACK_MM / factor, factor, direction=facing)
         part = Mesh(res.mesh.vertices * factor, res.mesh.faces, cloud.stem)

@@ -99,10 +99,13 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResul
                                timings={**res.timings, "shell": time.perf_counter() - t})
 
 
-def wants_relief(stats: dict[str, Any]) -> bool:
-    """Whether ``--base`` makes the solid of these ``MCAResult.stats`` a relief: a cloud scanned from one side,
-    or one whose solid does not keep to its scan (no alpha sealed it: the milk carton's hull buries 10,587 of
-    its 13,704 points). A cloud scanned all round but its base keeps the minimum cut's cap across the base."""
+def wants_relief(stats: dict[str, Any], direction: tuple[float, float, float] | None = None) -> bool:
+    """Whether ``--base`` makes the solid of these ``MCAResult.stats`` a relief: a view given (``--base-normal``),
+    a cloud scanned from one side, or one whose solid does not keep to its scan (no alpha sealed it: the milk
+    carton's hull buries 10,587 of its 13,704 points). A cloud scanned all round but its base keeps the minimum
+    cut's cap across the base."""
+    if direction is not None:
+        return True
     fid = stats.get("fidelity")
     return bool(stats.get("one_view")) or (fid is not None and fid["points_off"] > FIDELITY_MAX_SHARE * max(fid["points"], 1))
 
