@@ -87,15 +87,16 @@ def load_part(
         if shell is not None:
             if progress:
                 progress(f"making a shell {shell:g} mm thick behind the scanned surface")
-            mca = make_shell(mca, points, shell / factor)
+            mca = make_shell(mca, points, shell / factor, factor)
             info["shell"] = {k: v * factor if k in ("thickness", "cell") else v for k, v in mca.stats["shell"].items()}
             info["shell"]["measured"] = {k: v * factor if k != "samples" else v for k, v in mca.stats["shell"]["measured"].items()}
+            if "relief" in info["shell"]:
+                info["shell"]["relief"] = _relief_mm(info["shell"]["relief"], factor)
         elif base is not None and wants_relief(mca.stats, base_normal):
             if progress:
                 progress("closing the scan with walls to a flat back")
             mca = make_relief(mca, points, base / factor, factor, direction=base_normal)
-            made = mca.stats["relief"]
-            info["relief"] = {**made, "back": made["back"] * factor, "jittered": [made["jittered"][0], made["jittered"][1] * factor]}
+            info["relief"] = _relief_mm(mca.stats["relief"], factor)
         timings.update({f"mca_{k}": v for k, v in mca.timings.items()})
         mesh = mca.mesh
     assert mesh is not None
@@ -105,6 +106,11 @@ def load_part(
         info.update(vertices=len(mesh.vertices), faces=len(mesh.faces), bounds=mesh.bounds.tolist(), reader_warnings=list(mesh.warnings))
     mesh = Mesh(mesh.vertices * factor, mesh.faces, mesh.name or path.stem, list(mesh.warnings))
     return mesh, cloud, mca, info, timings
+
+
+def _relief_mm(made: dict[str, Any], factor: float) -> dict[str, Any]:
+    """``make_relief``'s account of a relief (cloud units) with its lengths in mm."""
+    return {**made, "back": made["back"] * factor, "jittered": [made["jittered"][0], made["jittered"][1] * factor]}
 
 
 def run_job(job: Job, *, progress: Progress | None = None) -> JobResult:

@@ -106,7 +106,7 @@ def mesh(
                       thickness=thickness / factor if thickness else None, progress=status, name=cloud.stem)
         if shell is not None:
             status(f"making a shell {shell:g} mm thick behind the scanned surface")
-            res = make_shell(res, points, shell / factor)
+            res = make_shell(res, points, shell / factor, factor)
         elif base and wants_relief(res.stats, facing):
             status("closing the scan with walls to a flat back")
             res = make_relief(res, points, RELIEF_BACK_MM / factor, factor, direction=facing)
@@ -148,8 +148,12 @@ def mesh(
         sh = res.stats["shell"]
         th = {k: v * factor for k, v in sh["measured"].items() if k != "samples"}
         out.print(f"shell     {shell:g} mm behind the scanned surface: measured {th['median']:.3g} mm (5-95%: {th['p5']:.3g}-{th['p95']:.3g} mm; "
-                  f"thinner where the solid itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped"
+                  f"thinner where the part itself is); {sh['cavities_filled']} cavities filled, {sh['bodies_dropped']} crumbs dropped"
                   + (f"; crossing faces resolved by the repair ladder ({', '.join(sh['repaired'])})" if sh["repaired"] else ""))
+        if "relief" in sh:
+            rl = sh["relief"]
+            out.print(f"          cut from the scan's relief seen along ({', '.join(f'{c:.3f}' for c in rl['direction'])}), not from its solid "
+                      f"(a lid across its concavities); {rl['points_left_out']} points left out of the relief's footprint")
     if "relief" in res.stats:
         rl = res.stats["relief"]
         out.print(f"relief    seen along ({', '.join(f'{c:.3f}' for c in rl['direction'])}{', as given' if rl['direction_given'] else ''}): walls from the scan's rim to a flat back "

@@ -41,6 +41,7 @@ from scipy.spatial import Delaunay, QhullError
 from printprep.errors import BackendError, InputError
 from printprep.mca.delaunay import _circumradii
 from printprep.mca.fidelity import fidelity, wide_faces
+from printprep.mca.offset import offset_band, surface_distance
 from printprep.mca.tuning import (
     FIDELITY_MAX_SHARE,
     OPENING_SHARE,
@@ -52,6 +53,7 @@ from printprep.mca.tuning import (
     RELIEF_THIN_SAMPLES,
     RELIEF_VIEW_CANDIDATES,
     RELIEF_VIEW_SPREAD,
+    SHELL_BACK,
     SHELL_CELL,
     SHELL_MAX_CELLS,
 )
@@ -81,9 +83,14 @@ def check_shell(shell_mm: float | None, *, base: bool = False, min_wall_mm: floa
                          f"give at least --shell {min_wall_mm:g}")
 
 
-def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResult:
+def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit: float = 1.0) -> MCAResult:
     """``res`` with its solid made a shell ``thickness`` thick (cloud units) behind its scanned sheet;
-    ``stats["shell"]`` says what was done and measured, ``stats["fidelity"]`` is measured on the shell."""
+    ``stats["shell"]`` says what was done and measured, ``stats["fidelity"]`` is measured on the shell.
+    A cloud scanned from one side (``wants_relief``) is thickened behind the sheet of its relief (seen along
+    the view ``make_relief`` would choose, its back SHELL_BACK x the thickness behind the deepest point), not
+    behind the minimum cut's solid, whose closure is a lid across the scan's concavities that buries scanned
+    points; ``stats["shell"]["relief"]`` then says how the relief was made. ``mm_per_unit``: the scale the
+    part is written at (the relief's self-intersection test runs in mm)."""
     if res.planar or not res.solid_rule:
         raise InputError("--shell thickens a 3D solid (alpha auto or --solid), not "
                          + ("a planar cloud (use --thickness)" if res.planar else "the paper's surface"))
@@ -91,10 +98,19 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float) -> MCAResul
         raise InputError("--shell: the cloud has no unscanned opening (it was scanned all round), so a shell would be a hollow "
                          "part with a sealed cavity; mesh it without --shell")
     t = time.perf_counter()
-    sheet = scanned_sheet(res.mesh, res.spacing)
-    mesh, done = thicken(res.mesh, sheet, thickness)
+    made: dict[str, Any] | None = None
+    if wants_relief(res.stats):
+        solid, made = _thicker_view(points, view_directions(res.mesh, res.spacing), res.spacing, SHELL_BACK * thickness,
+                                    mm_per_unit, res.mesh.name)
+        sheet = Mesh(solid.vertices, solid.faces[:made["sheet_faces"]], solid.name)
+        made.pop("vertices_of")
+    else:
+        solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
+    mesh, done = thicken(solid, sheet, thickness)
+    if made is not None:
+        done["relief"] = made
     stats = {**res.stats, "shell": done, "fidelity": fidelity(points, res.spacing, mesh, np.zeros(0, np.int64))}
-    warnings = [w for w in res.warnings if not w.startswith("the cloud looks like a scan from one side")]  # answered
+    warnings = _unanswered(res.warnings)
     return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
                                timings={**res.timings, "shell": time.perf_counter() - t})
 
@@ -131,10 +147,15 @@ def make_relief(res: MCAResult, points: np.ndarray, back: float, mm_per_unit: fl
     closed = float(area[made["sheet_faces"]:].sum())
     fid.update(unscanned_area=closed, unscanned_share=closed / float(area.sum()))
     stats = {**res.stats, "relief": made, "fidelity": fid}
-    answered = ("the cloud looks like a scan from one side", "no alpha sealed the cloud into a solid")
-    warnings = [w for w in res.warnings if not w.startswith(answered)]
+    warnings = _unanswered(res.warnings)
     return dataclasses.replace(res, mesh=mesh, point_index=np.zeros(0, np.int64), stats=stats, warnings=warnings,
                                timings={**res.timings, "relief": time.perf_counter() - t})
+
+
+def _unanswered(warnings: list[str]) -> list[str]:
+    """The warnings less those a relief or a shell answers (a one-view scan; no alpha sealed it)."""
+    answered = ("the cloud looks like a scan from one side", "no alpha sealed the cloud into a solid")
+    return [w for w in warnings if not w.startswith(answered)]
 
 
 def _thicker_view(points: np.ndarray, views: tuple[np.ndarray, np.ndarray], spacing: float, back: float, mm_per_unit: float,
@@ -342,8 +363,6 @@ def has_opening(faces: np.ndarray) -> bool:
 def thicken(solid: Mesh, sheet: Mesh, thickness: float) -> tuple[Mesh, dict[str, Any]]:
     """The part of the closed ``solid`` within ``thickness`` of ``sheet``, its scanned surface: (shell,
     {"thickness", "cell", "cavities_filled", "bodies_dropped", "measured": {median, p1, p5, p95, p99}})."""
-    from printprep.backend import offset_band
-
     if len(sheet.faces) == 0 or not has_opening(sheet.faces):
         raise InputError("--shell: the scan has no opening (its surface is closed), so a shell would be a hollow part "
                          "with a sealed cavity; mesh it without --shell")
@@ -419,8 +438,6 @@ def _bodies(m: Any, name: str) -> tuple[Mesh, dict[str, int]]:
 def _thickness(shell: Mesh, solid: Mesh, sheet: Mesh, thickness: float, samples: int = 20_000) -> dict[str, float]:
     """The shell's thickness measured: the distance from points on its inner surface (the faces not on the
     solid's surface) to the sheet; median and 1st, 5th, 95th, 99th percentiles."""
-    from printprep.analysis.deviation import point_mesh_distance
-
     rng = np.random.default_rng(0)
     area = face_areas(shell.vertices, shell.faces)
     pick = rng.choice(len(area), size=samples, p=area / area.sum())
@@ -428,9 +445,9 @@ def _thickness(shell: Mesh, solid: Mesh, sheet: Mesh, thickness: float, samples:
     s = rng.random((samples, 1))
     tri = shell.vertices[shell.faces[pick]]
     pts = (1 - r) * tri[:, 0] + r * (1 - s) * tri[:, 1] + r * s * tri[:, 2]
-    inner = pts[point_mesh_distance(solid, pts) > 0.02 * thickness]
+    inner = pts[surface_distance(solid, pts) > 0.02 * thickness]
     if len(inner) == 0:
         return {}
-    d = point_mesh_distance(sheet, inner)
+    d = surface_distance(sheet, inner)
     p1, p5, p50, p95, p99 = np.percentile(d, [1, 5, 50, 95, 99])
     return {"median": float(p50), "p1": float(p1), "p5": float(p5), "p95": float(p95), "p99": float(p99), "samples": len(inner)}

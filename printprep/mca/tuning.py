@@ -12,7 +12,7 @@ __all__ = [
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
-    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS",
+    "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
     "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
 ]
@@ -84,6 +84,7 @@ OPENING_SHARE = 0.01
 # Spot from the side, 100 mm, T = 2 mm: cell T/2: thickness p5-p95 1.96-2.06, 0.5 s; T/4: 1.99-2.02, 4.8 s
 SHELL_CELL = 1 / 3
 SHELL_MAX_CELLS = 3e6
+SHELL_BACK = 1.5  # x T: the back of the relief a one-view shell is cut from, behind its deepest point (beyond the band's reach)
 
 # -- clouds scanned from one side made a relief with a flat back (one_view.py, --base) ------------------
 # the footprint is carved from outside through triangles (in the view's plane) whose circumradius exceeds

@@ -142,7 +142,9 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
             th = shell["measured"]
             finish.append(("shell", f"{_num(shell['thickness'])} mm behind the scanned surface; measured {_num(th['median'])} mm "
                                     f"(5-95%: {_num(th['p5'])}-{_num(th['p95'])} mm); {shell['cavities_filled']} cavities filled, "
-                                    f"{shell['bodies_dropped']} crumbs dropped"))
+                                    f"{shell['bodies_dropped']} crumbs dropped"
+                                    + (f"; cut from the scan's relief seen along ({', '.join(f'{c:.3f}' for c in shell['relief']['direction'])})"
+                                       if shell.get("relief") else "")))
         if relief:
             finish.append(("relief", f"seen along ({', '.join(f'{c:.3f}' for c in relief['direction'])}): walls from the scan's rim to a flat back "
                                      f"{_num(relief['back'])} mm behind its deepest point; {relief['points_left_out']} points left out of the footprint"))
