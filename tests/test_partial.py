@@ -213,18 +213,19 @@ def _view_cloud(shape: str) -> tuple[trimesh.Trimesh, np.ndarray, np.ndarray]:
     if shape.startswith("spot"):
         tm = read_mesh(MESHES / "c3d_spot.obj")[0].to_trimesh()
         tm.apply_scale(100.0 / tm.extents.max())  # a 100 mm part, so that 2 mm is a shell
-        direction = np.array([1.0, 0.0, 0.0])
+        direction = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2]) if "above" in shape else np.array([1.0, 0.0, 0.0])
     else:
         tm = trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64)
         direction = np.array([0.0, 1.0, 1.0]) / np.sqrt(2)
     return tm, _one_view(tm, 40_000, direction), direction
 
 
-@pytest.mark.parametrize("shape", ["spot from the side", "torus from 45 degrees"])
+@pytest.mark.parametrize("shape", ["spot from the side", "spot from above", "torus from 45 degrees"])
 def test_a_one_view_scan_becomes_a_shell_as_thick_as_asked(runner, tmp_path, shape: str) -> None:
     """--shell 2: one watertight printable shell whose outer surface holds every scanned point, 2 mm thick:
     measured here apart from printprep's own figure, as the distance from the points on its inner surface to
-    the true surface the camera saw."""
+    the true surface the camera saw. Spot from above is a view whose minimum-cut solid is a lid across its
+    concavities (the shell cut from it buried 481 scanned points): the shell is cut from its relief."""
     tm, pts, direction = _view_cloud(shape)
     cloud = tmp_path / "view.xyz"
     np.savetxt(cloud, pts)
@@ -244,10 +245,40 @@ def test_a_one_view_scan_becomes_a_shell_as_thick_as_asked(runner, tmp_path, sha
     inner = samples[depth > 1.0]  # the outer surface is the scanned sheet (about a spacing from a point); the inner lies at 2 mm
     assert len(inner) > 0.2 * len(samples)
     seen = tm.submesh([np.flatnonzero(tm.face_normals @ direction > 0)], append=True)
-    inner = trimesh.proximity.closest_point(seen, inner)[1]
+    closest, inner, _ = trimesh.proximity.closest_point(seen, inner)
+    if "above" in shape:  # behind a depth jump the sheet bridges, the inner surface follows the bridge: measured where the truth was scanned
+        inner = inner[cKDTree(pts).query(closest)[0] < 1.0]
     assert abs(np.median(inner) - 2.0) < 0.05 * 2.0
     assert np.percentile(inner, 95) < 1.05 * 2.0
     assert part.volume < 0.5 * tm.volume  # a shell, not the solid closed across the opening
+
+
+def test_a_real_one_view_scan_becomes_a_shell_behind_every_point(runner, tmp_path) -> None:
+    """PCL's milk carton (metres), a real scan from one side whose minimum-cut solid buries 10k of its 13.7k
+    points: --shell 2 gives one printable shell through every scanned point, cut from the scan's relief,
+    2 mm thick (measured here: its inner surface, the faces no scanned point is near, lies 2 mm from them)."""
+    cloud = CLOUDS / "pcl_milk.pcd"
+    out = tmp_path / "shell.stl"
+    result = invoke(runner, "mesh", cloud, "-o", out, "--units", "m", "--shell", "2")
+    assert result.exit_code == 0, result.output
+    assert "printable yes" in result.output and "cut from the scan's relief seen along" in result.output
+    part = read_mesh(out)[0]
+    val = validate(part)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert part.to_manifold()[1] == "NoError"
+    pts = read_cloud(cloud).points * 1000.0
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    from printprep.mca.offset import surface_distance
+    from printprep.mesh import Mesh
+
+    on_point = cKDTree(pts).query(part.vertices)[0] < 1e-3
+    outer = Mesh(part.vertices, part.faces[on_point[part.faces].all(axis=1)])  # the sheet through the scanned points
+    samples, _ = trimesh.sample.sample_surface(part.to_trimesh(), 40_000, seed=3)
+    depth = surface_distance(outer, samples)
+    inner = depth[depth > 1.0]  # the inner surface, and the walls' far halves along the rim
+    assert len(inner) > 0.3 * len(samples)
+    assert abs(np.median(inner) - 2.0) < 0.05 * 2.0 and np.percentile(inner, 95) < 1.05 * 2.0
 
 
 def test_a_shell_is_refused_where_it_cannot_be_made(runner, tmp_path) -> None:
@@ -380,3 +411,35 @@ def test_batch_makes_reliefs_of_one_view_clouds_with_base(runner, tmp_path) -> N
     assert row["status"] == "printable" and row["run"] != "skipped", row
     sidecar = json.loads(next((out / "view").glob("*.json")).read_text())
     assert sidecar["relief"]["points_left_out"] == 0 and sidecar["printable"]
+
+
+def test_the_offset_band_is_the_whole_grids_level_set_and_lies_at_its_distance() -> None:
+    """The octree keeps every cube the band's surface passes through: the same faces and volume as marching
+    cubes over the whole grid, on a bumpy open sheet; a closed 2-manifold whose vertices lie at the distance
+    (to the grid's error), and a flat square's band holds what a slab with rounded rims does."""
+    import igl
+
+    from printprep.mca.offset import offset_band, surface_distance
+    from printprep.mesh import Mesh
+
+    x, y = np.meshgrid(np.linspace(0, 30, 40), np.linspace(0, 20, 30))
+    z = 3 * np.sin(x / 4) * np.cos(y / 5)
+    v = np.c_[x.ravel(), y.ravel(), z.ravel()]
+    i = np.arange(39)[None, :] + 40 * np.arange(29)[:, None]
+    quads = np.c_[i.ravel(), i.ravel() + 1, i.ravel() + 41, i.ravel() + 40]
+    sheet = Mesh(v, np.vstack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]))
+    distance, cell = 1.5, 0.4
+    band = offset_band(sheet, distance=distance, cell=cell)
+    assert band.to_manifold()[1] == "NoError" and band.volume > 0
+    assert np.abs(surface_distance(sheet, band.vertices) - distance).max() < 0.1 * cell
+    lo = v.min(axis=0) - distance - 2 * cell  # the whole grid, as offset_band lays it out
+    n = np.ceil((v.max(axis=0) + distance + 2 * cell - lo) / cell).astype(int) + 1
+    gz, gy, gx = np.meshgrid(*(lo[k] + cell * np.arange(n[k]) for k in (2, 1, 0)), indexing="ij")
+    corners = np.c_[gx.ravel(), gy.ravel(), gz.ravel()]
+    value = np.sqrt(igl.point_mesh_squared_distance(corners, sheet.vertices, sheet.faces)[0]) - distance
+    whole_v, whole_f, _ = igl.marching_cubes(value, corners, int(n[0]), int(n[1]), int(n[2]), 0.0)
+    assert len(band.faces) == len(whole_f)
+    assert band.volume == pytest.approx(abs(Mesh(whole_v, whole_f).volume), rel=1e-9)
+    square = Mesh(np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]], float), np.array([[0, 1, 2], [0, 2, 3]]))
+    slab = 10 * 10 * 2 + np.pi / 2 * 40 + 4 / 3 * np.pi  # 1 mm each side, half-cylinders along the rims, a sphere at the corners
+    assert offset_band(square, distance=1.0, cell=0.1).volume == pytest.approx(slab, rel=0.01)

@@ -1,16 +1,18 @@
 """The closed surface at a distance from an open sheet, both sides: the band a shell is cut from.
 
 The unsigned distance to the sheet on a grid (libigl's exact point-to-triangle distance over an AABB
-tree), its level set at the distance by marching cubes (libigl). The distance is only wanted near the
-sheet: it is found first at the centres of blocks of BLOCK^3 cells, and only the corners of blocks that
-can reach the band are measured (the far ones, most of the grid, are outside; an exact query of a far
-point is the slow one). A corner left out lies farther than ``distance + cell`` from the sheet, so no
-cell edge from it crosses the level set: the surface is the one the whole grid would give.
+tree), its level set at the distance by marching cubes over the cubes near the sheet (libigl's sparse
+marching cubes). The cubes are found by an octree: a block is split while its centre lies within reach
+of the band (the distance, a cell, and half the block's diagonal), down to blocks of BLOCK^3 cells whose
+cubes are measured. A cube left out has every corner farther than ``distance + cell`` from the sheet, all
+outside, so it would hold no face: the surface is the one the whole grid would give (the same faces, to
+rounding, on a relief of Spot seen from above), at the cost of the band's cubes, not the bounding box's
+(an exact query of a far point is the slow one).
 
 Not PyMeshLab's uniform resampling, which the shell used before: on some sheets (the relief of a scan
 seen from above, its steep faces bridging a depth jump) its spatial index allocates without end and the
 process is killed for memory (24 GB), a known fault of that filter (MeshLab's tracker, "Uniform mesh
-resampling using 25gb+ memory"); and it took 5-8 s where this takes 1-3.
+resampling using 25gb+ memory"); and it took 5-8 s where this takes 1-3 s.
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ from printprep.mesh import Mesh
 
 __all__ = ["offset_band", "surface_distance", "BLOCK"]
 
-BLOCK = 4  # cells along a block's side: the coarse level at which far parts of the grid are skipped
+BLOCK = 4  # cells along the side of the octree's finest blocks, whose cubes are measured
+TOP_BLOCKS = 16  # the octree's top level has at most this many blocks along an axis
+CHILDREN = np.indices((2, 2, 2)).reshape(3, -1).T
+CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
 
 
 def offset_band(sheet: Mesh, *, distance: float, cell: float) -> Mesh:
@@ -32,22 +37,30 @@ def offset_band(sheet: Mesh, *, distance: float, cell: float) -> Mesh:
 
     v, f = _compact(sheet)
     lo = v.min(axis=0) - distance - 2 * cell
-    n = np.ceil((v.max(axis=0) + distance + 2 * cell - lo) / cell).astype(np.int64) + 1
-    nb = -(-n // BLOCK)
-    bi = np.stack(np.meshgrid(*(np.arange(k) for k in nb[::-1]), indexing="ij")[::-1], axis=-1).reshape(-1, 3)
-    centres = lo + (BLOCK * bi + (BLOCK - 1) / 2) * cell
-    reach = distance + cell + np.sqrt(3.0) * (BLOCK - 1) / 2 * cell  # a corner of the block within distance + cell
-    near_block = np.zeros(len(bi), bool)
-    near_block[:] = igl.point_mesh_squared_distance(centres, v, f)[0] <= reach * reach
-    z, y, x = np.meshgrid(*(np.arange(k) for k in n[::-1]), indexing="ij")
-    corner = np.c_[x.ravel(), y.ravel(), z.ravel()]  # x fastest, as marching cubes reads the grid
-    block = corner // BLOCK
-    wanted = near_block[block[:, 0] + nb[0] * (block[:, 1] + nb[1] * block[:, 2])]
-    grid = lo + corner * cell
-    value = np.full(len(grid), cell)  # (distance - distance + cell): outside
-    if wanted.any():
-        value[wanted] = np.sqrt(igl.point_mesh_squared_distance(grid[wanted], v, f)[0]) - distance
-    mv, mf, _ = igl.marching_cubes(value, grid, int(n[0]), int(n[1]), int(n[2]), 0.0)
+    cells = np.ceil((v.max(axis=0) + distance + 2 * cell - lo) / cell).astype(np.int64)  # along each axis
+    size = BLOCK
+    while (cells / size).max() > TOP_BLOCKS:
+        size *= 2
+    top = -(-cells // size)
+    blocks = np.stack(np.meshgrid(*(np.arange(k) for k in top), indexing="ij"), axis=-1).reshape(-1, 3)
+    while True:  # an octree's blocks, each kept while a corner of it may lie within distance + cell
+        centres = lo + (blocks * size + size / 2) * cell
+        reach = distance + cell + np.sqrt(3.0) * size / 2 * cell
+        blocks = blocks[igl.point_mesh_squared_distance(centres, v, f)[0] <= reach * reach]
+        if size == BLOCK or len(blocks) == 0:
+            break
+        size //= 2
+        blocks = (2 * blocks[:, None, :] + CHILDREN[None]).reshape(-1, 3)
+        blocks = blocks[(blocks * size < cells).all(axis=1)]
+    cube = (BLOCK * blocks[:, None, :] + np.indices((BLOCK,) * 3).reshape(3, -1).T[None]).reshape(-1, 3)
+    cube = cube[(cube < cells).all(axis=1)]
+    corner = cube[:, None, :] + CORNERS[None]  # each cube's eight, in the order libigl's marching cubes reads them
+    key = corner[..., 0] + (cells[0] + 1) * (corner[..., 1] + (cells[1] + 1) * corner[..., 2])
+    key, index = np.unique(key.ravel(), return_inverse=True)
+    ijk = np.c_[key % (cells[0] + 1), key // (cells[0] + 1) % (cells[1] + 1), key // ((cells[0] + 1) * (cells[1] + 1))]
+    grid = lo + ijk * cell
+    value = np.sqrt(igl.point_mesh_squared_distance(grid, v, f)[0]) - distance
+    mv, mf, _ = igl.marching_cubes(value, grid, index.reshape(-1, 8).astype(np.int64), 0.0)
     band = Mesh(mv, mf.astype(np.int64), sheet.name)
     return band if band.volume >= 0 else Mesh(mv, mf[:, ::-1].astype(np.int64), sheet.name)
 

@@ -67,6 +67,7 @@ __all__ = ["make_shell", "make_relief", "wants_relief", "relief", "check_shell",
 
 MIN_BODY = 0.01  # x the largest body's volume: smaller bodies of the shell are crumbs, dropped
 SLIVER = 1e-5  # x the diagonal: a face of a boolean's output with no edge longer than this is collapsed
+MEND_ROUNDS = 3  # repairs of the shell as written (rounded to float32) before it is left as it is
 
 
 def check_shell(shell_mm: float | None, *, base: bool = False, min_wall_mm: float | None = None) -> None:
@@ -106,7 +107,7 @@ def make_shell(res: MCAResult, points: np.ndarray, thickness: float, mm_per_unit
         made.pop("vertices_of")
     else:
         solid, sheet = res.mesh, scanned_sheet(res.mesh, res.spacing)
-    mesh, done = thicken(solid, sheet, thickness)
+    mesh, done = thicken(solid, sheet, thickness, mm_per_unit)
     if made is not None:
         done["relief"] = made
     stats = {**res.stats, "shell": done, "fidelity": fidelity(points, res.spacing, mesh, np.zeros(0, np.int64))}
@@ -360,36 +361,47 @@ def has_opening(faces: np.ndarray) -> bool:
     return bool((count == 1).any())
 
 
-def thicken(solid: Mesh, sheet: Mesh, thickness: float) -> tuple[Mesh, dict[str, Any]]:
+def thicken(solid: Mesh, sheet: Mesh, thickness: float, mm_per_unit: float = 1.0) -> tuple[Mesh, dict[str, Any]]:
     """The part of the closed ``solid`` within ``thickness`` of ``sheet``, its scanned surface: (shell,
-    {"thickness", "cell", "cavities_filled", "bodies_dropped", "measured": {median, p1, p5, p95, p99}})."""
+    {"thickness", "cell", "cavities_filled", "bodies_dropped", "repaired", "measured": {median, p1, p5, p95,
+    p99}}); ``mm_per_unit``: the scale it will be written at."""
     if len(sheet.faces) == 0 or not has_opening(sheet.faces):
         raise InputError("--shell: the scan has no opening (its surface is closed), so a shell would be a hollow part "
                          "with a sealed cavity; mesh it without --shell")
-    lo, hi = sheet.bounds
-    extent = (hi - lo) + 2.5 * thickness
-    cell = max(SHELL_CELL * thickness, float(np.prod(extent) / SHELL_MAX_CELLS) ** (1 / 3))
+    volume = 2 * thickness * float(face_areas(sheet.vertices, sheet.faces).sum())  # about the band's
+    cell = max(SHELL_CELL * thickness, (volume / SHELL_MAX_CELLS) ** (1 / 3))
     band = offset_band(sheet, distance=thickness, cell=cell)
     (inside, status), (ring, status_band) = solid.to_manifold(), band.to_manifold()
     if inside is None or ring is None:
         raise BackendError(f"--shell: the solid or the offset band is not a closed 2-manifold ({status}; {status_band})")
     shell, counts = _bodies(inside ^ ring, solid.name)
-    shell, repaired = _mend(shell)
+    shell, repaired = _mend(shell, mm_per_unit)
     return shell, {"thickness": thickness, "cell": cell, **counts, "repaired": repaired,
                    "measured": _thickness(shell, solid, sheet, thickness)}
 
 
-def _mend(shell: Mesh) -> tuple[Mesh, list[str]]:
-    """The shell with the few faces that cross, where the boolean's result was rounded to floats (2-8 on real
-    range scans, none on the synthetic ones), resolved by the repair ladder (its exact arrangement), when that
-    makes it printable; (shell, the ladder's steps, empty when nothing was needed or it did not help)."""
+def _mend(shell: Mesh, mm_per_unit: float = 1.0) -> tuple[Mesh, list[str]]:
+    """The shell as it will be written (in mm, ``mm_per_unit``, rounded to float32 as STL and 3MF store it),
+    with the few faces that cross there resolved by the repair ladder (its exact arrangement), when that makes
+    it printable: the boolean's result rounded to floats crosses itself in 2-8 faces on real range scans, and
+    rounding a repaired shell to float32 may again (8 faces of the milk carton's 339k); PyMeshLab's
+    self-intersection test has absolute tolerances, so it runs in mm. (shell, the ladder's steps: empty when
+    nothing was needed or it did not help, and the shell is then returned as it came)."""
     from printprep.repair import repair
     from printprep.validate import validate
 
-    if validate(shell).printable:
-        return shell, []
-    mended, report = repair(shell)
-    return (mended, [step.name for step in report.steps]) if report.after.printable else (shell, [])
+    written = Mesh(shell.vertices * mm_per_unit, shell.faces, shell.name)
+    steps: list[str] = []
+    for _ in range(MEND_ROUNDS):
+        written = Mesh(written.vertices.astype(np.float32).astype(np.float64), written.faces, shell.name)
+        if validate(written).printable:
+            return Mesh(written.vertices / mm_per_unit, written.faces, shell.name), steps
+        mended, report = repair(written)
+        if not report.after.printable:
+            break
+        steps += [step.name for step in report.steps]
+        written = mended
+    return shell, []
 
 
 def _collapse_tiny(mesh: Mesh) -> Mesh:

@@ -80,8 +80,9 @@ UNSCANNED_RADIUS = 5.0  # a face whose circumradius exceeds this (spacings) span
 # a solid with less of its surface spanning what was not scanned has no opening to make a shell from: closed
 # clouds read 0.03-0.4% (Spot, the cube, the kitten, a ball of 4,000 random samples), base unscanned 4.6-16%
 OPENING_SHARE = 0.01
-# the offset band's grid cell, x the shell's thickness, and the most cells it may have (the cell grows past it).
-# Spot from the side, 100 mm, T = 2 mm: cell T/2: thickness p5-p95 1.96-2.06, 0.5 s; T/4: 1.99-2.02, 4.8 s
+# the offset band's grid cell, x the shell's thickness, and the most cells the band may hold (about twice the
+# thickness times the sheet's area; the cell grows past it). Spot from the side, 100 mm, T = 2 mm: cell T/2:
+# thickness p5-p95 1.96-2.06, 0.5 s; T/4: 1.99-2.02, 4.8 s (PyMeshLab's resampling, 0.8.0)
 SHELL_CELL = 1 / 3
 SHELL_MAX_CELLS = 3e6
 SHELL_BACK = 1.5  # x T: the back of the relief a one-view shell is cut from, behind its deepest point (beyond the band's reach)
