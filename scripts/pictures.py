@@ -1,6 +1,7 @@
 """The README's and docs' pictures, made from the bundled data so that they stay true.
 
-    .venv/bin/python scripts/pictures.py          # writes docs/images/*.png (about a minute)
+    .venv/bin/python scripts/pictures.py          # writes docs/images/*.png (a few minutes)
+    .venv/bin/python scripts/pictures.py shell_scans relief_scans   # only these
 
 - kitten-solid.png: the bundled kitten scan (examples/kitten.xyz, 5,210 points) and the solid `run` makes;
 - kitten-report.png: the QA report's overhang and wall-thickness pictures of it on a Prusa MK4;
@@ -9,6 +10,7 @@
 - shell-bunny.png: the same scan made a 2 mm shell (`--shell 2`), cut in half;
 - relief-scans.png: two real scans from one side (PCL's milk carton, CGAL's b9, tests/data) without and with
   `--base`: the solid the cut or carving gives, and the relief with its flat back;
+- shell-scans.png: the same two scans made 2 mm shells (`--shell 2`), from the front and from behind;
 - view-kitten.png: the page of `printprep view` on the kitten, the paper's median surface with its points, in
   Debian's headless Chromium (scripts/install-browser; skipped without it).
 """
@@ -128,15 +130,35 @@ def relief_scans() -> None:
         res = mesh_cloud(pts)
         relief = make_relief(res, pts, RELIEF_BACK_MM)
         up = np.array(relief.stats["relief"]["direction"])
-        axis = np.cross(up, [0.0, 0.0, 1.0])
-        angle = np.arctan2(np.linalg.norm(axis), up[2])
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / max(np.linalg.norm(axis), 1e-12)
-        turn = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k  # Rodrigues: the view direction to +z
         for mesh, title in ((res.mesh, f"{what}, scanned from one side: the solid alone (it buries the scan)"),
                             (relief.mesh, f"{what} with --base: the scan, walls from its rim to a flat back")):
-            turned = Mesh(mesh.vertices @ turn.T, mesh.faces, mesh.name)
-            panels.append(render_views(picture_mesh(turned, 60000), views=("top", "iso", "side"), size_px=(1200, 340), title=title))
+            panels.append(render_views(picture_mesh(_facing_up(mesh, up), 60000), views=("top", "iso", "side"), size_px=(1200, 340), title=title))
     _stack(panels, OUT / "relief-scans.png")
+
+
+def shell_scans() -> None:
+    """The same two scans made 2 mm shells (--shell 2), turned as above: the scanned side, then from behind
+    (the shell's inner surface, 2 mm from the scan)."""
+    from printprep.mca.one_view import make_shell
+
+    panels = []
+    for name, factor, what in (("pcl_milk.pcd", 1000.0, "PCL's milk carton"), ("cgal_b9_training.ply", 1.0, "CGAL's b9")):
+        pts = read_cloud(ROOT / "tests" / "data" / "clouds" / name).points * factor
+        shell = make_shell(mesh_cloud(pts), pts, 2.0)
+        up = np.array(shell.stats["shell"]["relief"]["direction"])
+        for side, title in ((1.0, f"{what} with --shell 2: the scanned side"), (-1.0, "the same from behind: the inner surface, 2 mm from the scan")):
+            panels.append(render_views(picture_mesh(_facing_up(shell.mesh, side * up), 60000), views=("top", "iso", "side"),
+                                       size_px=(1200, 300), title=title))
+    _stack(panels, OUT / "shell-scans.png")
+
+
+def _facing_up(mesh: Mesh, up: np.ndarray) -> Mesh:
+    """``mesh`` turned so that the unit direction ``up`` is +z (Rodrigues' rotation)."""
+    axis = np.cross(up, [0.0, 0.0, 1.0])
+    angle = np.arctan2(np.linalg.norm(axis), up[2])
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / max(np.linalg.norm(axis), 1e-12)
+    turn = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    return Mesh(mesh.vertices @ turn.T, mesh.faces, mesh.name)
 
 
 def _until(driver: object, script: str, timeout: float = 120) -> None:
@@ -192,7 +214,11 @@ def view_kitten() -> None:
 def main() -> None:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     OUT.mkdir(parents=True, exist_ok=True)
-    for make in (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, relief_scans, view_kitten):
+    makers = (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, relief_scans, shell_scans, view_kitten)
+    wanted = sys.argv[1:]  # names of the makers to run; all when none
+    for make in makers:
+        if wanted and make.__name__ not in wanted:
+            continue
         make()
         print(f"made {make.__name__}")
 
