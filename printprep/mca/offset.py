@@ -1,18 +1,21 @@
 """The closed surface at a distance from an open sheet, both sides: the band a shell is cut from.
 
 The unsigned distance to the sheet on a grid (libigl's exact point-to-triangle distance over an AABB
-tree), its level set at the distance by marching cubes over the cubes near the sheet (libigl's sparse
-marching cubes). The cubes are found by an octree: a block is split while its centre lies within reach
-of the band (the distance, a cell, and half the block's diagonal), down to blocks of BLOCK^3 cells whose
-cubes are measured. A cube left out has every corner farther than ``distance + cell`` from the sheet, all
-outside, so it would hold no face: the surface is the one the whole grid would give (the same faces, to
-rounding, on a relief of Spot seen from above), at the cost of the band's cubes, not the bounding box's
-(an exact query of a far point is the slow one).
+tree), its level set at the distance by marching cubes over the cubes it passes through (libigl's sparse
+marching cubes). The cubes are found by an octree: a block is split while it may hold a point at the
+distance (its centre's distance within the distance, plus or minus a cell and half the block's diagonal),
+down to blocks of BLOCK^3 cells whose cubes are measured. A cube left out has every corner on one side of
+the level set, so it would hold no face: the surface is the one the whole grid would give (tested), at the
+cost of the cubes near the level set, not the bounding box's (an exact query of a far point is the slow
+one). Finest blocks of 2 cells, with the band's inside left out too: 7.3 s on the relief of the Stanford
+bun090 scan (60k faces, 41,000 mm^2, T = 2 mm), against 9.2 s for blocks of 4 reaching into the band and
+8.7 s for single cubes; on the relief of Spot seen from above (52k faces), 2.3-2.6 s against 2.8-3.1 s.
 
 Not PyMeshLab's uniform resampling, which the shell used before: on some sheets (the relief of a scan
 seen from above, its steep faces bridging a depth jump) its spatial index allocates without end and the
 process is killed for memory (24 GB), a known fault of that filter (MeshLab's tracker, "Uniform mesh
-resampling using 25gb+ memory"); and it took 5-8 s where this takes 1-3 s.
+resampling using 25gb+ memory"); on that relief without its longest faces, which it could do, it took
+5.7-8.2 s.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from printprep.mesh import Mesh
 
 __all__ = ["offset_band", "surface_distance", "BLOCK"]
 
-BLOCK = 4  # cells along the side of the octree's finest blocks, whose cubes are measured
+BLOCK = 2  # cells along the side of the octree's finest blocks, whose cubes are measured
 TOP_BLOCKS = 16  # the octree's top level has at most this many blocks along an axis
 CHILDREN = np.indices((2, 2, 2)).reshape(3, -1).T
 CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
@@ -43,10 +46,11 @@ def offset_band(sheet: Mesh, *, distance: float, cell: float) -> Mesh:
         size *= 2
     top = -(-cells // size)
     blocks = np.stack(np.meshgrid(*(np.arange(k) for k in top), indexing="ij"), axis=-1).reshape(-1, 3)
-    while True:  # an octree's blocks, each kept while a corner of it may lie within distance + cell
+    while True:  # an octree's blocks, each kept while it may hold a point within a cell of the distance
         centres = lo + (blocks * size + size / 2) * cell
-        reach = distance + cell + np.sqrt(3.0) * size / 2 * cell
-        blocks = blocks[igl.point_mesh_squared_distance(centres, v, f)[0] <= reach * reach]
+        half = np.sqrt(3.0) * size / 2 * cell
+        d = np.sqrt(igl.point_mesh_squared_distance(centres, v, f)[0])
+        blocks = blocks[(d <= distance + cell + half) & (d >= distance - cell - half)]
         if size == BLOCK or len(blocks) == 0:
             break
         size //= 2
