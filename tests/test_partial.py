@@ -141,6 +141,19 @@ def test_a_one_view_scan_is_refused_without_base_and_closed_with_it(runner, tmp_
     assert point_mesh_distance(part, pts).max() < 0.005 * tm.scale
 
 
+def _holds_the_scan(written, cloud, factor: float):
+    """(the part read back, the scan's points in mm, its diagonal), asserting that the part is one printable
+    shell manifold3d takes and that every scanned point lies within 0.5% of the diagonal of it."""
+    part = read_mesh(written)[0]
+    val = validate(part)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert part.to_manifold()[1] == "NoError"
+    pts = read_cloud(cloud).points * factor
+    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
+    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    return part, pts, diag
+
+
 @pytest.mark.parametrize(("name", "units"), [("cgal_b9_training.ply", "mm"), ("pcl_milk.pcd", "m")])
 def test_a_real_one_view_scan_becomes_a_relief_with_a_flat_back(runner, tmp_path, name: str, units: str) -> None:
     """Real scans from one side (CGAL's b9, PCL's milk carton, whose minimum-cut closure was a lid across the
@@ -151,13 +164,7 @@ def test_a_real_one_view_scan_becomes_a_relief_with_a_flat_back(runner, tmp_path
     result = invoke(runner, "mesh", cloud, "-o", out, "--units", units, "--base")
     assert result.exit_code == 0, result.output
     assert "printable yes" in result.output and "relief    seen along" in result.output
-    part = read_mesh(out)[0]
-    val = validate(part)
-    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
-    assert part.to_manifold()[1] == "NoError"
-    pts = read_cloud(cloud).points * (1000.0 if units == "m" else 1.0)
-    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
-    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    part, pts, diag = _holds_the_scan(out, cloud, 1000.0 if units == "m" else 1.0)
     line = next(x for x in result.output.splitlines() if x.startswith("relief"))
     view = np.array([float(c) for c in line.split("(")[1].split(")")[0].split(",")])
     tm = part.to_trimesh()
@@ -262,13 +269,7 @@ def test_a_real_one_view_scan_becomes_a_shell_behind_every_point(runner, tmp_pat
     result = invoke(runner, "mesh", cloud, "-o", out, "--units", "m", "--shell", "2")
     assert result.exit_code == 0, result.output
     assert "printable yes" in result.output and "cut from the scan's relief seen along" in result.output
-    part = read_mesh(out)[0]
-    val = validate(part)
-    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
-    assert part.to_manifold()[1] == "NoError"
-    pts = read_cloud(cloud).points * 1000.0
-    diag = float(np.linalg.norm(np.ptp(pts, axis=0)))
-    assert point_mesh_distance(part, pts).max() < 0.005 * diag
+    part, pts, _ = _holds_the_scan(out, cloud, 1000.0)
     from printprep.mca.offset import surface_distance
     from printprep.mesh import Mesh
 
