@@ -24,7 +24,7 @@ import numpy as np
 from printprep.errors import BackendError, InputError
 from printprep.mesh import Mesh, drop_unreferenced
 
-__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "offset_band", "one_sided_distance", "points_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "one_sided_distance", "points_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
 
 SPLIT_DISTANCE = 100_000  # faces: a sampled mesh this large is measured in two halves at once (one_sided_distance)
 WORKERS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
@@ -208,23 +208,6 @@ def alpha_wrap(mesh: Mesh, *, alpha: float, offset: float) -> Mesh:
     """CGAL's alpha wrap through PyMeshLab: watertight by construction (absolute lengths)."""
     _guard(mesh, "alpha wrap")
     v, f = isolated("alpha wrap", _wrap, mesh.vertices, mesh.faces, alpha, offset)
-    return Mesh(v, f, mesh.name)
-
-
-def _band(v: np.ndarray, f: np.ndarray, distance: float, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    import pymeshlab
-
-    ms = Mesh(v, f).to_meshset()
-    ms.generate_resampled_uniform_mesh(cellsize=pymeshlab.PureValue(cell), offset=pymeshlab.PureValue(distance), absdist=True)
-    m = ms.current_mesh()
-    return m.vertex_matrix(), m.face_matrix()
-
-
-def offset_band(mesh: Mesh, *, distance: float, cell: float) -> Mesh:
-    """The closed surface at ``distance`` from ``mesh`` (open or closed), both sides: PyMeshLab's uniform
-    resampling of the unsigned distance on a grid of ``cell`` (absolute lengths)."""
-    _guard(mesh, "offset")
-    v, f = isolated("offset", _band, mesh.vertices, mesh.faces, distance, cell)
     return Mesh(v, f, mesh.name)
 
 

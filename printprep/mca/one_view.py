@@ -1,20 +1,19 @@
 """A cloud scanned from one side made into a shell of even thickness (``--shell T``) or a relief (``--base``).
 
-The MCA's solid of a one-view cloud is the scanned sheet closed across the opening by the minimum cut's
-back, a surface of least area that was never scanned. A
-shell keeps only what was scanned: the part of the solid within T of the sheet. Its outer surface is the
-sheet itself (every scanned point stays where it was); its inner surface is the sheet's offset at distance
-T, from PyMeshLab's volumetric resampling of the sheet (the unsigned distance to it on a grid, then
-marching cubes: ``backend.offset_band``), and manifold3d intersects the two, so the shell is a closed
-2-manifold by construction and as thick as asked wherever the sheet is; where the sheet ends, the solid's
-back closes it. Cavities (a depth jump that left more than twice the thickness between two parts of the
-sheet) are filled and crumbs under MIN_BODY of the part dropped, both counted. A few faces that cross
-where the boolean's result is rounded to floats are resolved by the repair ladder (``repair.repair``, its
-exact arrangement) when that makes the shell printable. The thickness is measured on the result.
-
-The sheet is the solid's surface less the largest patch of faces that span what was not scanned
-(``fidelity.wide_faces``): the closure across the opening. Narrower bridged gaps inside the sheet stay in
-it, so they are thickened too.
+A shell keeps only what was scanned: the part of a closed solid within T of its scanned sheet. Its outer
+surface is the sheet itself (every scanned point stays where it was); its inner surface is the sheet's
+offset at distance T (``offset.offset_band``: libigl's exact distance on a grid and marching cubes), and
+manifold3d intersects the two, so the shell is a closed 2-manifold by construction and as thick as asked
+wherever the sheet is; where the sheet ends, the solid's walls close it. The solid and its sheet: for a
+cloud scanned from one side (``wants_relief``), the relief ``--base`` would make (its flat back SHELL_BACK x
+T behind the deepest point) and its height field; for one scanned all round but for an opening (a base),
+the MCA's solid, whose closure across the opening is the minimum cut's surface of least area, and its
+surface less the largest patch of faces that span what was not scanned (``fidelity.wide_faces``; narrower
+bridged gaps stay in the sheet). Cavities (a depth jump that left more than twice the thickness between two
+parts of the sheet) are filled and crumbs under MIN_BODY of the part dropped, both counted. The shell is
+checked as it will be written (mm, float32), and the few faces that cross there are resolved by the repair
+ladder (``repair.repair``, its exact arrangement) when that makes the shell printable. The thickness is
+measured on the result.
 
 Under ``--base``, a cloud scanned from one side (``stats["one_view"]``, or one whose solid buries its
 points: ``wants_relief``) is made a relief (``make_relief``): the minimum cut's closure of such a cloud is a
