@@ -11,11 +11,10 @@ one). Finest blocks of 2 cells, with the band's inside left out too: 7.3 s on th
 bun090 scan (60k faces, 41,000 mm^2, T = 2 mm), against 9.2 s for blocks of 4 reaching into the band and
 8.7 s for single cubes; on the relief of Spot seen from above (52k faces), 2.3-2.6 s against 2.8-3.1 s.
 
-Not PyMeshLab's uniform resampling, which the shell used before: on some sheets (the relief of a scan
-seen from above, its steep faces bridging a depth jump) its spatial index allocates without end and the
-process is killed for memory (24 GB), a known fault of that filter (MeshLab's tracker, "Uniform mesh
-resampling using 25gb+ memory"); on that relief without its longest faces, which it could do, it took
-5.7-8.2 s.
+Not PyMeshLab's uniform resampling: on some sheets (the relief of a scan seen from above, its steep faces
+bridging a depth jump) its spatial index allocates without end and the process is killed for memory
+(24 GB), a known fault of that filter (MeshLab's tracker, "Uniform mesh resampling using 25gb+ memory");
+on that relief without its longest faces, which it can do, it takes 5.7-8.2 s.
 """
 
 from __future__ import annotations
