@@ -57,7 +57,7 @@ def offset_band(sheet: Mesh, *, distance: float, cell: float) -> Mesh:
         blocks = blocks[(blocks * size < cells).all(axis=1)]
     cube = (BLOCK * blocks[:, None, :] + np.indices((BLOCK,) * 3).reshape(3, -1).T[None]).reshape(-1, 3)
     cube = cube[(cube < cells).all(axis=1)]
-    if len(cube) == 0:  # (a sheet of no extent: every block is within the distance)
+    if len(cube) == 0:  # the grid's rim lies beyond the distance, so only a degenerate sheet gets here
         raise InputError(f"offset: the surface has no extent at {distance:g} across a grid of {cell:g}")
     corner = cube[:, None, :] + CORNERS[None]  # each cube's eight, in the order libigl's marching cubes reads them
     key = corner[..., 0] + (cells[0] + 1) * (corner[..., 1] + (cells[1] + 1) * corner[..., 2])
