@@ -10,8 +10,9 @@ volume against the true solid cut flat at the lowest scanned point (what an idea
 against the whole solid; the 90th percentile of the distance from the output surface to the true one;
 the scanned point farthest from the output surface. Peers (``--peers``): PyMeshLab's screened Poisson
 (depth 9, normals from 10 neighbours) and CGAL's alpha wrap (alpha = diagonal / 100), through PyMeshLab.
-Shapes: Spot and the 20 mm cube (tests/data), the angle block (tests/data), and shapes built here
-(a torus lying flat, a mug: a cylinder with a bore and a handle).
+Shapes: Spot and the 20 mm cube (tests/data), the angle block (tests/data), and shapes built in code
+(a torus lying flat; a mug: a cylinder with a bore and a handle; a block with dovetail slots and a thin
+fin, tests/shapes.py).
 """
 
 from __future__ import annotations
@@ -27,11 +28,14 @@ import trimesh
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
 
 from printprep.analysis.deviation import point_mesh_distance  # noqa: E402
 from printprep.io import read_mesh  # noqa: E402
 from printprep.mca import mesh_cloud  # noqa: E402
 from printprep.mesh import Mesh  # noqa: E402
+
+from shapes import dovetail_block  # noqa: E402
 
 MESHES = ROOT / "tests" / "data" / "meshes"
 
@@ -53,6 +57,7 @@ SHAPES = {
     "angle_block": (lambda: read_mesh(MESHES / "trimesh_angle_block.STL")[0].to_trimesh(), 2),
     "torus": (lambda: trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64), 2),
     "mug": (_mug, 2),
+    "dovetail": (dovetail_block, 2),
 }
 
 

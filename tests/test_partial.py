@@ -16,6 +16,7 @@ from printprep.mca import mesh_cloud
 from printprep.validate import scan_check, validate
 
 from conftest import CLOUDS, MESHES, invoke
+from shapes import dovetail_block
 
 
 def _base_unscanned(tm: trimesh.Trimesh, up: int, n: int, *, drop: float = 0.08, noise: float = 0.0, seed: int = 1) -> np.ndarray:
@@ -58,6 +59,29 @@ def test_a_torus_lying_flat_with_its_base_unscanned_is_sealed() -> None:
     """A shape the sealing was not tuned on, and of another kind (genus 1)."""
     tm = trimesh.creation.torus(40.0, 14.0, major_sections=128, minor_sections=64)
     _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, drop=0.06))
+
+
+def test_the_normals_of_a_part_with_undercuts_are_turned_out_across_its_sharp_edges() -> None:
+    """The cut's votes need outward normals. Taking each sign from one neighbour along a spanning tree turned
+    whole faces inward past the dovetails' acute edges: 11.5% of the normals, the sealed part two shells with
+    its surface 1.3% of the diagonal off at the 90th percentile. (Points on the 45-degree knife edges still
+    lie up to 1.2% off: the cut trims their tips; not asserted here.)"""
+    from printprep.mca.algorithm import analyse
+    from printprep.mca.seal import oriented_normals
+
+    tm = dovetail_block()
+    pts = _base_unscanned(tm, 2, 20_000)
+    normals = oriented_normals(analyse(pts).tri)
+    _, _, face = trimesh.proximity.closest_point(tm, pts)
+    assert np.mean(np.einsum("ij,ij->i", normals, tm.face_normals[face]) < 0) < 0.03
+    res = mesh_cloud(pts)
+    assert res.stats.get("sealed_by_cut"), res.stats
+    val = validate(res.mesh)
+    assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
+    assert res.mesh.volume == pytest.approx(_cut_flat(tm, 2, float(pts[:, 2].min())), rel=0.03)
+    sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
+    _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
+    assert np.quantile(to_truth, 0.9) < 0.003 * tm.scale
 
 
 def test_a_mug_with_its_bottom_unscanned_keeps_its_floor() -> None:

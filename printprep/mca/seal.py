@@ -13,36 +13,48 @@ lines of sight replaced by the samples' oriented normals, as there are no camera
 * hull facets may be cut at the same cost (a cap on the convex hull, as under a flat base).
 
 The normals are the samples' tangent planes (``delaunay.ensure_normals``), turned outward on the
-convex hull and the rest oriented from those along a spanning tree of the neighbour graph (Hoppe et
-al. 1992). The cut's solid then goes through the same
+convex hull and the rest oriented from those by the signs that least disagree with the neighbours'
+normals and with the tetrahedra the points share (``oriented_normals``). The cut's solid then goes through the same
 2-manifold repair and uncovering as a carved one (``manifold_repair``, ``uncover``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+from scipy.sparse import coo_matrix, csr_matrix, diags
+from scipy.sparse.linalg import cg
 
 from printprep.mca.boundary import boundary_normals, facet_area
 from printprep.mca.delaunay import Triangulation, ensure_normals
 from printprep.mca.facet_graph import Dual
 from printprep.mca.manifold_repair import VertexStar
 from printprep.mca.tangent_planes import neighbour_sums, outward_normals
-from printprep.mca.tuning import SEAL_ACROSS, SEAL_AREA, SEAL_SEED_AGREEMENT, SEAL_VOTE
+from printprep.mca.tuning import (
+    SEAL_ACROSS,
+    SEAL_AREA,
+    SEAL_ORIENT_ROUNDS,
+    SEAL_ORIENT_TOLERANCE,
+    SEAL_SEED_AGREEMENT,
+    SEAL_SEED_PULL,
+    SEAL_SIDE,
+    SEAL_VOTE,
+)
 
 __all__ = ["oriented_normals", "cut_solid"]
 
 
 def oriented_normals(tri: Triangulation) -> np.ndarray:
-    """(n, 3) unit normals turned out of the part: on the convex hull, those the hull's faces round a
-    point orient with confidence (within SEAL_SEED_AGREEMENT of its own line); the rest along a minimum
-    spanning tree of the neighbour graph, weighted by how far two normals are from parallel and by how far
-    a step runs along them (Hoppe et al. 1992), from those seeds. (Seeds from the carved solid instead were
+    """(n, 3) unit normals turned out of the part: seeded on the convex hull by those the hull's faces round a
+    point orient with confidence (within SEAL_SEED_AGREEMENT of its own line), the rest by the orientation that
+    least disagrees with two kinds of evidence (``_agreement``): near-parallel neighbours' normals point alike
+    (Hoppe et al. 1992), and a tetrahedron lies on one side of each of its vertices. The signs are the
+    relaxed least-squares solution, each point pulled by all its relations at once; a spanning tree (Hoppe's)
+    took each sign from one parent, so one wrong step at a sharp edge turned a whole face: the 45-degree
+    dovetail faces of a machined block (20k points, base unscanned) 221 of 228 points inward, the farthest
+    point 1.97% of the diagonal off the sealed part; now 0.28%. (Seeds from the carved solid instead were
     wrong wherever carving had leaked through an opening: 11% of a mug's normals, its floor among them.)"""
     normals = ensure_normals(tri)
     assert normals is not None and tri.near is not None
-    n, k = tri.near.shape
     sums = boundary_normals(tri, np.ones(tri.n_simplices, bool))  # the convex hull's faces round each point
     around = neighbour_sums(tri, sums)
     turned, valid = outward_normals(tri, sums, around)
@@ -51,35 +63,56 @@ def oriented_normals(tri: Triangulation) -> np.ndarray:
     sign = np.where(np.einsum("ij,ij->i", turned, normals) < 0, -1.0, 1.0)
     if not seed.any():
         return turned
+    signed, weight = _agreement(tri, normals)
+    degree = np.asarray(weight.sum(axis=1)).ravel()
+    # the seeds are pulled to their hull side as hard as by all their relations; every point, a little (a part
+    # no relation reaches keeps its hull side)
+    pull = np.where(seed, SEAL_SEED_PULL * degree, 0.0) + 1e-6 * max(float(degree.mean()), 1e-300)
+    system = diags(degree + pull) - signed
+    x, _ = cg(system, pull * sign, x0=sign, rtol=SEAL_ORIENT_TOLERANCE, maxiter=SEAL_ORIENT_ROUNDS, M=diags(1.0 / (degree + pull)))
+    return normals * np.where(x < 0, -1.0, 1.0)[:, None]
+
+
+def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr_matrix]:
+    """(signed, weight): symmetric (n, n) relations between the points' unoriented normals, positive where two
+    normals should point alike, and their weights (the absolute values).
+
+    * neighbours (the tangent planes' nearest): the cosine between their normals, squared and signed, less
+      where a step runs along the normals (two points across a thin wall, whose unoriented normals agree and
+      outward ones do not);
+    * the tetrahedra two points share: each lies in front of or behind each of its vertices (its centroid's
+      direction off the vertex's tangent plane, counted beyond SEAL_SIDE), and the products over the shared
+      tetrahedra are summed. This holds across sharp edges, where near-parallel normals mislead: the two walls
+      of an acute notch have normals 135 degrees apart, the empty notch in front of both. On base-unscanned
+      samples (20k points) 97-99.9% of these relations are right, 97% across edges sharper than 25 degrees."""
+    assert tri.near is not None
+    n, k = tri.near.shape
     rows = np.repeat(np.arange(n), k - 1)
     cols = tri.near[:, 1:].ravel().astype(np.int64)
     dot = np.einsum("ij,ij->i", normals[rows], normals[cols])
-    # two neighbours apart along their normals are across a thin wall, where the unoriented normals agree
-    # and the outward ones do not: such steps cost as much as a right angle
     step = tri.coords[cols] - tri.coords[rows]
     step /= np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-300)
     across = 0.5 * (np.abs(np.einsum("ij,ij->i", step, normals[rows])) + np.abs(np.einsum("ij,ij->i", step, normals[cols])))
-    weight = 1.001 - np.abs(dot) + SEAL_ACROSS * across
-    root = n
-    seeds = np.flatnonzero(seed)
-    graph = coo_matrix(
-        (np.concatenate([weight, np.full(len(seeds), 1e-9)]), (np.concatenate([rows, np.full(len(seeds), root)]), np.concatenate([cols, seeds]))),
-        shape=(n + 1, n + 1),
-    ).tocsr()
-    tree = minimum_spanning_tree(graph)
-    order, parent = breadth_first_order(tree, root, directed=False)
-    out = sign.copy()
-    padded = np.vstack([normals, np.zeros((1, 3))])  # (the root's: its children are the seeds, which keep their side)
-    along = np.einsum("ij,ij->i", normals[order[1:]], padded[parent[order[1:]]])
-    flip = np.where(along < 0, -1.0, 1.0)
-    # down the tree: a seed keeps its own side; every other point takes its parent's, turned by their angle
-    o, p, f, s = order[1:].tolist(), parent[order[1:]].tolist(), flip.tolist(), seed.tolist()
-    vals = out.tolist()
-    for node, par, fl in zip(o, p, f, strict=True):
-        if not s[node]:
-            vals[node] = vals[par] * fl
-    out = np.asarray(vals)
-    return normals * out[:, None]
+    near = np.sign(dot) * dot**2 * np.clip(1.0 - SEAL_ACROSS * across, 0.0, None)
+    s = tri.simplices
+    corners = tri.coords[s]
+    side = 0.25 * (corners[:, 0] + corners[:, 1] + corners[:, 2] + corners[:, 3])[:, None, :] - corners  # (t, 4, 3): to the centroid
+    side /= np.maximum(np.linalg.norm(side, axis=2, keepdims=True), 1e-300)
+    along = np.einsum("tkj,tkj->tk", side, normals[s])
+    along[tri.flat] = 0.0
+    along[np.abs(along) <= SEAL_SIDE] = 0.0
+    a, b = _PAIRS[:, 0], _PAIRS[:, 1]
+    shared = (along[:, a] * along[:, b]).ravel()
+    u, v = s[:, a].ravel(), s[:, b].ravel()
+    keep = shared != 0
+    signed = coo_matrix(
+        (np.concatenate([near, shared[keep]]), (np.concatenate([rows, u[keep]]), np.concatenate([cols, v[keep]]))), shape=(n, n)
+    ).tocsr()  # (duplicates summed)
+    signed = signed + signed.T
+    return signed, abs(signed)
+
+
+_PAIRS = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])  # a tetrahedron's vertex pairs
 
 
 def cut_solid(tri: Triangulation, dual: Dual, normals: np.ndarray, star: VertexStar) -> np.ndarray:

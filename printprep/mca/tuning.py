@@ -11,7 +11,8 @@ __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_SPREAD", "NOISY",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
-    "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS",
+    "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS", "SEAL_SIDE", "SEAL_SEED_PULL",
+    "SEAL_ORIENT_TOLERANCE", "SEAL_ORIENT_ROUNDS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
     "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
@@ -64,9 +65,17 @@ CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no cr
 # -- sealing partial scans (seal.py) ------------------------------------------------------------------
 SEAL_VOTE = 16.0  # each sample's vote for its tetrahedron in front (outside) and behind (inside); under 8, Spot came out hollow
 SEAL_AREA = 1.0  # the cost of cutting a facet, per spacing squared of its area
-SEAL_ACROSS = 1.0  # the cost, in the orienting tree, of a step along the normals (across a thin wall)
-SEAL_SEED_AGREEMENT = 0.7
-SEAL_ROUGHNESS = 0.02  # a cloud whose median roughness is under this is sealed by the cut (a stereo scan of a mug: 0.012)  # |cos| between a normal and the sealed solid's boundary normals round it, to be a seed
+SEAL_ACROSS = 1.0  # how much a step along the normals (across a thin wall) weakens two neighbours' agreement
+SEAL_SEED_AGREEMENT = 0.7  # |cos| between a normal and the convex hull's faces round it, to be a seed
+SEAL_ROUGHNESS = 0.02  # a cloud whose median roughness is under this is sealed by the cut (a stereo scan of a mug: 0.012)
+# orienting (seal.oriented_normals): a tetrahedron counts as in front of or behind a vertex when its centroid's
+# direction is over SEAL_SIDE off the vertex's tangent plane (0.1, 0.3, 0.5: 98.4, 98.7, 99.0% of the relations
+# right on the angle block, weighted; 0.3 keeps more points covered); a seed's pull on its hull side, relative to
+# its relations; the solver's relative residual and round limit (1e-4: the signs of 1e-8 at 90 rounds, 92k points)
+SEAL_SIDE = 0.3
+SEAL_SEED_PULL = 1.0
+SEAL_ORIENT_TOLERANCE = 1e-4
+SEAL_ORIENT_ROUNDS = 3000
 
 # -- fidelity to the scan (fidelity.py; the verdict's scan_fidelity check) -------------------------------
 FIDELITY_TOLERANCE = 0.005  # x the bounding-box diagonal: a scanned point farther than this from the surface is off it
