@@ -64,8 +64,10 @@ def test_a_torus_lying_flat_with_its_base_unscanned_is_sealed() -> None:
 def test_the_normals_of_a_part_with_undercuts_are_turned_out_across_its_sharp_edges() -> None:
     """The cut's votes need outward normals. Taking each sign from one neighbour along a spanning tree turned
     whole faces inward past the dovetails' acute edges: 11.5% of the normals, the sealed part two shells with
-    its surface 1.3% of the diagonal off at the 90th percentile. (Points on the 45-degree knife edges still
-    lie up to 1.2% off: the cut trims their tips; not asserted here.)"""
+    its surface 1.3% of the diagonal off at the 90th percentile. The cut trims the tips of the 45-degree knife
+    edges, and the 2-manifold repair parted them from the part as small regions: they are joined back, not
+    dropped with their points (the farthest point 1.15% of the diagonal off when dropped, 0.72% joined; the
+    few left over 0.5% are on the knife edges, where the samples are a spacing apart across the edge)."""
     from printprep.mca.algorithm import analyse
     from printprep.mca.seal import oriented_normals
 
@@ -76,9 +78,11 @@ def test_the_normals_of_a_part_with_undercuts_are_turned_out_across_its_sharp_ed
     assert np.mean(np.einsum("ij,ij->i", normals, tm.face_normals[face]) < 0) < 0.03
     res = mesh_cloud(pts)
     assert res.stats.get("sealed_by_cut"), res.stats
+    assert res.stats.get("regions_rejoined") and res.stats["regions_dropped"] == 0, res.stats
     val = validate(res.mesh)
     assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
     assert res.mesh.volume == pytest.approx(_cut_flat(tm, 2, float(pts[:, 2].min())), rel=0.03)
+    assert point_mesh_distance(res.mesh, pts).max() < 0.008 * tm.scale
     sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
     _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
     assert np.quantile(to_truth, 0.9) < 0.003 * tm.scale

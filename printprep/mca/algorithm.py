@@ -419,22 +419,63 @@ def _solid(
                                 max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
         stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
     mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=not sealing, star=an.star)
-
-    def uncovered() -> tuple[np.ndarray, int, np.ndarray]:
-        out, count = mask, 0
-        if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
-            out, count = uncover(
-                tri, mask, depth=(UNCOVER_DEPTH if dense or sealing else UNCOVER_DEPTH_SPARSE) * an.spacing, min_radius=UNCOVER_RADIUS * an.spacing,
-                max_height=UNCOVER_HEIGHT * alpha, normals=normals, max_roughness=CREASE_ROUGHNESS,
-            )
-        return out, count, boundary_facets(tri, out)  # the surface, for when no region is dropped (the usual case)
-
-    regions, covered = beside(functools.partial(solid_components, dual, mask), uncovered)
+    depth = (UNCOVER_DEPTH if dense or sealing else UNCOVER_DEPTH_SPARSE) * an.spacing
+    uncovered = functools.partial(_uncovered, an, alpha=alpha, depth=depth, normals=normals)
+    regions, covered = beside(functools.partial(solid_components, dual, mask), functools.partial(uncovered, mask))
     mask, count, surface = covered
     min_region = float(tri.size[mask].sum()) * REGION_SHARE if region_threshold is None else region_threshold
+    if sealing and (rejoined := _rejoin(an, mask, regions, min_region, alpha, uncovered)) is not None:
+        mask, regions, more_flips, count, surface, stats["regions_rejoined"] = rejoined
+        flipped += more_flips
     mask, dropped = drop_small_regions(dual, mask, tri.size, min_region, components=regions)
     stats.update(simplices_flipped=flipped, simplices_uncovered=count, regions_dropped=dropped)
     return mask, None if dropped else surface, stats
+
+
+def _uncovered(
+    an: Analysis, mask: np.ndarray, *, alpha: float, depth: float, normals: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, int, np.ndarray]:
+    """(``mask`` uncovered, simplices removed, its boundary facets: the surface, for when no region is dropped)."""
+    tri, out, count = an.tri, mask, 0
+    if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
+        out, count = uncover(tri, mask, depth=depth, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * alpha,
+                             normals=normals, max_roughness=CREASE_ROUGHNESS)
+    return out, count, boundary_facets(tri, out)
+
+
+def _rejoin(
+    an: Analysis, mask: np.ndarray, regions: tuple[int, np.ndarray], min_region: float, alpha: float,
+    uncovered: Callable[[np.ndarray], tuple[np.ndarray, int, np.ndarray]],
+) -> tuple[np.ndarray, tuple[int, np.ndarray], int, int, np.ndarray, int] | None:
+    """The small regions a tetrahedron away from the part joined back to it, or None if none could be.
+
+    The cut trims the tip of a knife edge (two faces meeting at 45 degrees) and the 2-manifold repair then
+    parts it from the solid by a layer of tetrahedra: a small region, dropped with the scanned points on it (a
+    block with dovetail slots, 100k points: 18 points 1.04% of the diagonal off). Here every empty
+    tetrahedron with a facet on the part and a vertex on a small region is filled and the solid repaired and
+    uncovered again; kept if fewer small regions are left (the block: all three joined, none off, farthest
+    0.42%). (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
+    tri = an.tri
+    count, labels = regions
+    labels = np.where(mask, labels, -1)  # (uncover removed simplices without splitting a region)
+    volume = np.bincount(labels[mask], weights=tri.size[mask], minlength=count)
+    small = (volume < min_region) & (np.bincount(labels[mask], minlength=count) > 0)
+    if count < 2 or not small.any():
+        return None
+    part = int(np.argmax(volume))
+    on_small = np.zeros(len(tri.coords), bool)
+    on_small[tri.simplices[mask & small[np.maximum(labels, 0)]].ravel()] = True
+    across = np.where(tri.neighbors >= 0, labels[np.maximum(tri.neighbors, 0)], -1)
+    bridge = ~mask & ~tri.flat & (across == part).any(axis=1) & on_small[tri.simplices].any(axis=1)
+    if not bridge.any():
+        return None
+    trial, flipped = make_manifold(tri, an.dual, mask | bridge, alpha=alpha, carved=False, star=an.star)
+    out, n_uncovered, surface = uncovered(trial)
+    after = solid_components(an.dual, out)
+    left = int((np.bincount(after[1][out], weights=tri.size[out], minlength=after[0]) < min_region).sum())
+    if left >= int(small.sum()):
+        return None
+    return out, after, flipped, n_uncovered, surface, int(small.sum()) - left
 
 
 def _paper_shape(an: Analysis, alpha: float, hole_threshold: float, region_threshold: float | None) -> tuple[np.ndarray, None, dict[str, Any]]:
