@@ -452,9 +452,11 @@ def _rejoin(
     The cut trims the tip of a knife edge (two faces meeting at 45 degrees) and the 2-manifold repair then
     parts it from the solid by a layer of tetrahedra: a small region, dropped with the scanned points on it (a
     block with dovetail slots, 100k points: 18 points 1.04% of the diagonal off). Here every empty
-    tetrahedron with a facet on the part and a vertex on a small region is filled and the solid repaired and
-    uncovered again; kept if fewer small regions are left (the block: all three joined, none off, farthest
-    0.42%). (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
+    tetrahedron with a facet on the part, a vertex on a small region and a circumradius of at most a dense
+    cloud's alpha (DENSE_MULTIPLE spacings) is filled and the solid repaired and uncovered again; kept if fewer
+    small regions are left and no fewer points on the surface (the block: two of three joined, none off,
+    farthest 0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off).
+    (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
     tri = an.tri
     count, labels = regions
     labels = np.where(mask, labels, -1)  # (uncover removed simplices without splitting a region)
@@ -467,13 +469,19 @@ def _rejoin(
     on_small[tri.simplices[mask & small[np.maximum(labels, 0)]].ravel()] = True
     across = np.where(tri.neighbors >= 0, labels[np.maximum(tri.neighbors, 0)], -1)
     bridge = ~mask & ~tri.flat & (across == part).any(axis=1) & on_small[tri.simplices].any(axis=1)
+    bridge &= tri.radius <= DENSE_MULTIPLE * an.spacing  # a sampling step wide, not a span across a concavity
     if not bridge.any():
         return None
     trial, flipped = make_manifold(tri, an.dual, mask | bridge, alpha=alpha, carved=False, star=an.star)
     out, n_uncovered, surface = uncovered(trial)
     after = solid_components(an.dual, out)
     left = int((np.bincount(after[1][out], weights=tri.size[out], minlength=after[0]) < min_region).sum())
-    if left >= int(small.sum()):
+
+    def on_surface(solid: np.ndarray, components: tuple[int, np.ndarray]) -> int:
+        kept, _ = drop_small_regions(an.dual, solid, tri.size, min_region, components=components)
+        return len(np.unique(boundary_facets(tri, kept)))
+
+    if left >= int(small.sum()) or on_surface(out, after) < on_surface(mask, regions):
         return None
     return out, after, flipped, n_uncovered, surface, int(small.sum()) - left
 
