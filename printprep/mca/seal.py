@@ -84,7 +84,7 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
       direction off the vertex's tangent plane, counted beyond SEAL_SIDE), and the products over the shared
       tetrahedra are summed. This holds across sharp edges, where near-parallel normals mislead: the two walls
       of an acute notch have normals 135 degrees apart, the empty notch in front of both. On base-unscanned
-      samples (20k points) 97-99.9% of these relations are right, 97% across edges sharper than 25 degrees."""
+      samples (20k points) 97-99.9% of these relations are right, 96-99.8% across edges sharper than 25 degrees."""
     assert tri.near is not None
     n, k = tri.near.shape
     rows = np.repeat(np.arange(n), k - 1)
