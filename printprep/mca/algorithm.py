@@ -454,8 +454,8 @@ def _rejoin(
     block with dovetail slots, 100k points: 18 points 1.04% of the diagonal off). Here every empty
     tetrahedron with a facet on the part, a vertex on a small region and a circumradius of at most a dense
     cloud's alpha (DENSE_MULTIPLE spacings) is filled and the solid repaired and uncovered again; kept if fewer
-    small regions are left and no fewer points on the surface (the block: two of three joined, none off,
-    farthest 0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off).
+    small regions are left and no fewer points on the surface (the block: one of the three joined, the two
+    dropped hold no point off; farthest 0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off).
     (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
     tri = an.tri
     count, labels = regions
