@@ -80,11 +80,14 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
     * neighbours (the tangent planes' nearest): the cosine between their normals, squared and signed, less
       where a step runs along the normals (two points across a thin wall, whose unoriented normals agree and
       outward ones do not);
-    * the tetrahedra two points share: each lies in front of or behind each of its vertices (its centroid's
+    * the tetrahedra two points share: each lies in front of or behind each of its vertices (its circumcentre's
       direction off the vertex's tangent plane, counted beyond SEAL_SIDE), and the products over the shared
       tetrahedra are summed. This holds across sharp edges, where near-parallel normals mislead: the two walls
-      of an acute notch have normals 135 degrees apart, the empty notch in front of both. On base-unscanned
-      samples (20k points) 97-99.9% of these relations are right, 96-99.8% across edges sharper than 25 degrees."""
+      of an acute notch have normals 135 degrees apart, the empty notch in front of both. The circumcentre, not
+      the centroid: a Delaunay tetrahedron's circumsphere holds no sample, so on a densely sampled surface it
+      lies on one side (Amenta and Bern's poles), where a large tetrahedron itself can straddle a face (a block
+      with 3 mm dovetail slots, 100k points: patches of inward normals mid-face, a point 2.9% of the diagonal
+      off the sealed part with centroids; 1.2% with circumcentres)."""
     assert tri.near is not None
     n, k = tri.near.shape
     rows = np.repeat(np.arange(n), k - 1)
@@ -96,7 +99,7 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
     near = np.sign(dot) * dot**2 * np.clip(1.0 - SEAL_ACROSS * across, 0.0, None)
     s = tri.simplices
     corners = tri.coords[s]
-    side = 0.25 * (corners[:, 0] + corners[:, 1] + corners[:, 2] + corners[:, 3])[:, None, :] - corners  # (t, 4, 3): to the centroid
+    side = _circumcentres(corners, tri.flat)[:, None, :] - corners  # (t, 4, 3): each vertex to the circumcentre
     side /= np.maximum(np.linalg.norm(side, axis=2, keepdims=True), 1e-300)
     along = np.einsum("tkj,tkj->tk", side, normals[s])
     along[tri.flat] = 0.0
@@ -113,6 +116,17 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
 
 
 _PAIRS = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])  # a tetrahedron's vertex pairs
+
+
+def _circumcentres(corners: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """(t, 3) the tetrahedra's circumcentres (their centroids where flat)."""
+    out = corners.mean(axis=1)
+    ok = ~flat
+    origin = corners[ok, 0]
+    rows = 2.0 * (corners[ok, 1:] - origin[:, None, :])
+    rhs = (corners[ok, 1:] ** 2).sum(axis=2) - (origin**2).sum(axis=1)[:, None]
+    out[ok] = np.linalg.solve(rows, rhs[:, :, None])[:, :, 0]
+    return out
 
 
 def cut_solid(tri: Triangulation, dual: Dual, normals: np.ndarray, star: VertexStar) -> np.ndarray:

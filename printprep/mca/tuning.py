@@ -68,9 +68,9 @@ SEAL_AREA = 1.0  # the cost of cutting a facet, per spacing squared of its area
 SEAL_ACROSS = 1.0  # how much a step along the normals (across a thin wall) weakens two neighbours' agreement
 SEAL_SEED_AGREEMENT = 0.7  # |cos| between a normal and the convex hull's faces round it, to be a seed
 SEAL_ROUGHNESS = 0.02  # a cloud whose median roughness is under this is sealed by the cut (a stereo scan of a mug: 0.012)
-# orienting (seal.oriented_normals): a tetrahedron counts as in front of or behind a vertex when its centroid's
-# direction is over SEAL_SIDE off the vertex's tangent plane (0.1, 0.3, 0.5: 98.4, 98.7, 99.0% of the relations
-# right on the angle block, weighted; 0.3 keeps more points covered); a seed's pull on its hull side, relative to
+# orienting (seal.oriented_normals): a tetrahedron counts as in front of or behind a vertex when its circumcentre's
+# direction is over SEAL_SIDE off the vertex's tangent plane (0.1, 0.3, 0.5: 98.8, 99.0, 99.2% of the relations
+# right on the angle block, 20k points; with centroids, 0.3 had covered more points); a seed's pull on its hull side, relative to
 # its relations; the solver's relative residual and round limit (1e-4: the signs of 1e-8 at 90 rounds, 92k points)
 SEAL_SIDE = 0.3
 SEAL_SEED_PULL = 1.0
