@@ -66,8 +66,8 @@ def test_the_normals_of_a_part_with_undercuts_are_turned_out_across_its_sharp_ed
     whole faces inward past the dovetails' acute edges: 11.5% of the normals, the sealed part two shells with
     its surface 1.3% of the diagonal off at the 90th percentile. The cut trims the tips of the 45-degree knife
     edges, and the 2-manifold repair parted them from the part as small regions: they are joined back, not
-    dropped with their points (the farthest point 1.15% of the diagonal off when dropped, 0.72% joined; the
-    few left over 0.5% are on the knife edges, where the samples are a spacing apart across the edge)."""
+    dropped with their points (measured with centroid relations: the farthest point 1.15% of the diagonal off
+    when dropped, 0.72% joined; 0.43% with the circumcentres now used)."""
     from printprep.mca.algorithm import analyse
     from printprep.mca.seal import oriented_normals
 

@@ -51,7 +51,7 @@ def oriented_normals(tri: Triangulation) -> np.ndarray:
     relaxed least-squares solution, each point pulled by all its relations at once; a spanning tree (Hoppe's)
     took each sign from one parent, so one wrong step at a sharp edge turned a whole face: the 45-degree
     dovetail faces of a machined block (20k points, base unscanned) 221 of 228 points inward, the farthest
-    point 1.97% of the diagonal off the sealed part; now 0.28%. (Seeds from the carved solid instead were
+    point 1.97% of the diagonal off the sealed part; now 0.46%. (Seeds from the carved solid instead were
     wrong wherever carving had leaked through an opening: 11% of a mug's normals, its floor among them.)"""
     normals = ensure_normals(tri)
     assert normals is not None and tri.near is not None
