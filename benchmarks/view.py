@@ -4,7 +4,8 @@ The server answers from its own threads; the geometry runs in the explorer's chi
 until the first mesh (auto) is done, /api/state is polled every 50 ms (its latency is printed). Then the
 slider is moved as a user moves it, to each rung of auto's ladder (solid, as the page starts), half way
 between each two, and to the median, the 75% quantile and the top of the spectrum with the paper's surface; for each move, the time from
-the request until the page has the new mesh's bytes (what it draws) and until its figures are checked.
+the request until the page has the new mesh's bytes (what it draws), until it has its figures (all but PyMeshLab's
+checks, which follow), and until those are checked too; polled every 50 ms, as the page polls.
 
 Shapes: a torus (major radius 40 mm, minor 14 mm) and Spot (tests/data/meshes/c3d_spot.obj, scaled to
 100 mm), uniform surface samples, fixed seed.
@@ -13,8 +14,9 @@ Shapes: a torus (major radius 40 mm, minor 14 mm) and Spot (tests/data/meshes/c3
     .venv/bin/python benchmarks/view.py --points 270000 --shapes torus --no-moves
     .venv/bin/python benchmarks/view.py --report-points 50000 --shapes spot torus --no-moves --no-serve
 
-``--idle S``: wait S seconds after the first mesh before the first move, as a user looking at it does (the
-engine finds the minimum cut meanwhile, which the solid of every alpha below the sealing one is).
+``--idle S``: wait S seconds after the first mesh before the first move, as a user looking at it does (a
+helper process finds the minimum cut meanwhile, which the solid of every alpha below the sealing one is; it
+starts once the cloud is triangulated).
 
 ``--report-points N``: the size of the QA report (HTML with its pictures and 3D view, and its JSON) of
 `printprep run` on each shape sampled with N points (Spot 50k gives a part of about 100k faces).
@@ -59,11 +61,12 @@ def _call(port: int, method: str, path: str, body: object = None) -> bytes:
     return conn.getresponse().read()
 
 
-def _move(port: int, alpha: str, solid: bool) -> tuple[float, float, int]:
-    """(seconds until the mesh's bytes are there, until its figures are, faces)."""
+def _move(port: int, alpha: str, solid: bool) -> tuple[float, float, float, int]:
+    """(seconds until the mesh's bytes are there, until its figures but PyMeshLab's checks are, until all its
+    figures are, faces), polled every 50 ms as the page polls."""
     t = time.perf_counter()
     job = json.loads(_call(port, "POST", "/api/mesh", {"alpha": alpha, "solid": solid}))
-    drawn = None
+    drawn = told = None
     while True:
         state = json.loads(_call(port, "GET", f"/api/job/{job['id']}"))
         if state["state"] == "failed":
@@ -71,12 +74,15 @@ def _move(port: int, alpha: str, solid: bool) -> tuple[float, float, int]:
         if drawn is None and state.get("drawable"):
             _call(port, "GET", f"/api/job/{job['id']}/mesh")
             drawn = time.perf_counter() - t
+        if told is None and drawn is not None and "faces" in state["figures"]:
+            told = time.perf_counter() - t
         if state["state"] == "done":
             if drawn is None:
                 _call(port, "GET", f"/api/job/{job['id']}/mesh")
                 drawn = time.perf_counter() - t
-            return drawn, time.perf_counter() - t, state["figures"]["faces"]
-        time.sleep(0.02)
+            done = time.perf_counter() - t
+            return drawn, told or done, done, state["figures"]["faces"]
+        time.sleep(0.05)
 
 
 def run(shape: str, n: int, moves: bool, idle: float = 0.0) -> None:
@@ -113,10 +119,10 @@ def run(shape: str, n: int, moves: bool, idle: float = 0.0) -> None:
             targets = [(repr(a), True, f"rung {i + 1}") for i, a in enumerate(rungs)]
             targets += [(repr((a + b) / 2), True, f"between rungs {i + 1} and {i + 2}") for i, (a, b) in enumerate(zip(rungs[:-1], rungs[1:], strict=True))]
             targets += [("median", False, "median, paper"), ("q0.75", False, "q0.75, paper"), (marks["max"], False, "spectrum top, paper")]
-            print("| move | faces | drawn (s) | figures (s) |\n|---|---|---|---|")
+            print("| move | faces | drawn (s) | figures (s) | PyMeshLab's checks too (s) |\n|---|---|---|---|---|")
             for alpha, solid, label in targets:
-                drawn, checked, faces = _move(port, alpha, solid)
-                print(f"| {label} | {faces} | {drawn:.2f} | {checked:.2f} |", flush=True)
+                drawn, told, checked, faces = _move(port, alpha, solid)
+                print(f"| {label} | {faces} | {drawn:.2f} | {told:.2f} | {checked:.2f} |", flush=True)
         server.shutdown()
         explorer.close()
 

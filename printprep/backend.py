@@ -117,6 +117,10 @@ class Pending:
             raise BackendError(f"{self.step} failed in {self.library}: {result[1]}")
         return result[1]
 
+    def ready(self, timeout: float = 0.0) -> bool:
+        """Whether the child has answered (waiting up to ``timeout`` s): ``result()`` would not wait."""
+        return self._conn.closed or bool(self._conn.poll(timeout))
+
     def cancel(self) -> None:
         """Stop the child if it still runs: its result is no longer wanted."""
         if self._proc.is_alive():

@@ -164,11 +164,13 @@ def open_scan_check(stats: dict[str, Any], base: bool) -> Check | None:
     )
 
 
-def cloud_verdict(part: Mesh, stats: dict[str, Any], mm_per_unit: float, *, base: bool = False) -> tuple[Validation, Check | None]:
-    """The verdict on a mesh made from a cloud (``MCAResult.stats``), as ``printprep mesh`` gives it: every check,
-    the scan's fidelity when the solid rules measured it, and the one-view check apart (None for a cloud scanned
-    from every side): when it fails, nothing is written for the cloud."""
-    val = validate(part)
+def cloud_verdict(
+    part: Mesh, stats: dict[str, Any], mm_per_unit: float, *, base: bool = False, validation: Validation | None = None
+) -> tuple[Validation, Check | None]:
+    """The verdict on a mesh made from a cloud (``MCAResult.stats``), as ``printprep mesh`` gives it: every check
+    (``validation``, if already made), the scan's fidelity when the solid rules measured it, and the one-view check
+    apart (None for a cloud scanned from every side): when it fails, nothing is written for the cloud."""
+    val = validate(part) if validation is None else validation
     if "fidelity" in stats:
         val.checks.append(scan_check(stats["fidelity"], mm_per_unit))
     one_view = open_scan_check(stats, base)
@@ -187,12 +189,21 @@ class PendingValidation:
     """A validation whose PyMeshLab checks are still running in their child."""
 
     solid: Any  # the mesh as a manifold3d.Manifold when it is a valid solid, else None
-    _finish: Callable[[], Validation]
+    _finish: Callable[[bool], Validation]
     _child: backend.Pending | None
 
     def result(self) -> Validation:
         """Wait for the child and give the ``Validation``."""
-        return self._finish()
+        return self._finish(True)
+
+    def ready(self, timeout: float = 0.0) -> bool:
+        """Whether ``result()`` would not wait (waiting up to ``timeout`` s for PyMeshLab's checks)."""
+        return self._child is None or self._child.ready(timeout)
+
+    def provisional(self) -> Validation:
+        """The ``Validation`` now, without waiting: PyMeshLab's checks (pinched vertices, self-intersections), if
+        still running, failed with "still being tested"."""
+        return self._finish(False)
 
     def cancel(self) -> None:
         """Stop the child: no result will be asked for."""
@@ -241,11 +252,18 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
             pending.cancel()
         raise
 
-    def finish() -> Validation:
+    answer: list[tuple[int, Any]] = []  # PyMeshLab's, once read
+
+    def finish(wait: bool) -> Validation:
         nm_vertices = si = -1
-        if pending is not None:
-            nm_vertices, si_faces = pending.result()
+        untested = "could not be counted (PyMeshLab failed)"
+        if pending is not None and not answer and (wait or pending.ready()):
+            answer.append(pending.result())
+        if answer:
+            nm_vertices, si_faces = answer[0]
             si = -1 if si_faces is None else int(si_faces.sum())
+        elif pending is not None:
+            untested = "still being tested"
         checks = [
             Check("manifold3d", status == "NoError" and man_volume > 0, 0 if status == "NoError" and man_volume > 0 else 1,
                   f"manifold3d status {status}, volume {man_volume:.6g} mm^3",
@@ -255,7 +273,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
             Check("non_manifold_edges", nm_edges == 0, nm_edges, f"{nm_edges} edges shared by more than two faces",
                   "printprep repair splits or removes them"),
             Check("non_manifold_vertices", nm_vertices == 0, max(nm_vertices, 0),
-                  f"{nm_vertices} pinched vertices" if nm_vertices >= 0 else "could not be counted (PyMeshLab failed)",
+                  f"{nm_vertices} pinched vertices" if nm_vertices >= 0 else untested,
                   "printprep repair splits them"),
             Check("winding", inconsistent == 0, inconsistent, f"{inconsistent} edges where two faces wind the same way",
                   "printprep repair re-orients the faces coherently"),
@@ -267,7 +285,7 @@ def start_validation(mesh: Mesh, *, self_intersections: bool = True) -> PendingV
                   "printprep repair removes them"),
             Check("self_intersections", si == 0 or not self_intersections, max(si, 0),
                   f"{si} faces intersect other faces" if si >= 0 else
-                  ("not tested" if not self_intersections else "could not be tested (PyMeshLab failed)"),
+                  ("not tested" if not self_intersections else untested.replace("counted", "tested")),
                   "overlapping closed shells: printprep repair unions them; otherwise printprep repair --wrap"),
         ]
         metrics = _metrics(mesh, n_shells, euler, genus, man_volume, holes, float(areas.sum()), moments)

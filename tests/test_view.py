@@ -130,6 +130,53 @@ def test_a_newer_request_supersedes_a_queued_one(served) -> None:
     assert last["state"] == "done" and states[1] in ("superseded", "done") and states.count("superseded") >= 1
 
 
+@pytest.fixture
+def slow_checks(tmp_path: Path, monkeypatch):
+    """PyMeshLab's checks take a minute while the returned flag file exists (a crust's self-intersection test takes
+    half a minute at 50k points); patched before the engine forks, so its children inherit it."""
+    from printprep import backend
+
+    flag = tmp_path / "slow"
+    checks = backend._checks
+
+    def slow(*args: object) -> object:
+        if flag.exists():
+            time.sleep(60)
+        return checks(*args)
+
+    monkeypatch.setattr(backend, "_checks", slow)
+    return flag
+
+
+def test_a_move_does_not_wait_for_the_last_meshes_checks(slow_checks, served) -> None:
+    explorer, port, _ = served
+    first = _first_job(port)
+    assert first["figures"]["pending"] == "" and first["figures"]["printable"] is True
+    spec = json.loads(_call(port, "GET", "/api/state")[1])["spectrum"]
+    slow_checks.touch()
+    crust = json.loads(_call(port, "POST", "/api/mesh", {"alpha": "median", "solid": False})[1])["id"]
+    for _ in range(600):  # its figures are shown before its checks end, and say so
+        job = json.loads(_call(port, "GET", f"/api/job/{crust}")[1])
+        if job["figures"]:
+            break
+        time.sleep(0.05)
+    assert job["state"] == "running" and "checking" in job["figures"]["pending"] and job["figures"]["printable"] is not True
+    assert job["figures"]["faces"] > 0
+    slow_checks.unlink()
+    start = time.time()
+    moved = json.loads(_call(port, "POST", "/api/mesh", {"alpha": repr(spec["median"] * 2), "solid": True})[1])["id"]
+    done = _wait_job(port, moved, timeout=40)  # well before the crust's checks would have ended
+    assert done["state"] == "done" and done["figures"]["pending"] == "" and time.time() - start < 40
+    left = _wait_job(port, crust, timeout=5)
+    assert left["state"] == "done" and "not checked" in left["figures"]["pending"] and left["figures"]["printable"] is not True
+    # asked for again, the crust is meshed and checked again, not served with its unchecked figures
+    again = json.loads(_call(port, "POST", "/api/mesh", {"alpha": "median", "solid": False})[1])["id"]
+    assert again != crust
+    checked = _wait_job(port, again)
+    assert checked["figures"]["pending"] == "" and isinstance(checked["figures"]["printable"], bool)
+    assert checked["figures"]["faces"] == left["figures"]["faces"]
+
+
 def test_the_server_refuses_what_it_must(served) -> None:
     explorer, port, tmp = served
     job = _first_job(port)

@@ -44,7 +44,7 @@ from printprep.mca.planar import extrude, sheet_faces
 from printprep.mca.pockets import pockets
 from printprep.mca.points import check_cloud
 from printprep.mca.regions import carve, drop_small_regions, fill_voids, paper_solid, solid_components
-from printprep.mca.seal import cut_solid, oriented_normals
+from printprep.mca.seal import cut_solid, cut_terms, oriented_normals
 from printprep.mca.tangent_planes import gaps_and_sides, noise_level, outward_normals
 from printprep.mca.tuning import (
     CREASE_CLEARANCE,
@@ -131,6 +131,7 @@ class Analysis:
     sealing_alpha: float | None = None  # auto's alpha, where its carving sealed (a plateau), once found
     noise: float | None = None  # the scan's noise (``tangent_planes.noise_level``), once measured
     cut: tuple[np.ndarray, np.ndarray] | None = None  # (the minimum cut's solid, points joined; the oriented normals): any alpha's
+    cut_ahead: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None  # the cut being found elsewhere: waits for it (None: failed)
 
 
 @contextmanager
@@ -383,10 +384,14 @@ def find_cut(an: Analysis) -> bool:
 def _cut(an: Analysis) -> tuple[np.ndarray, np.ndarray]:
     """(the minimum cut's solid with its points joined, the oriented normals it was cut by): the same at every
     alpha, found once per cloud."""
+    if an.cut is None and an.cut_ahead is not None:  # found ahead (printprep view's helper): wait for it
+        ahead, an.cut_ahead = an.cut_ahead, None
+        an.cut = ahead()
     if an.cut is None:
         an.star = VertexStar(an.tri) if an.star is None else an.star
-        oriented = oriented_normals(an.tri)
-        an.cut = join_points(an.tri, cut_solid(an.tri, an.dual, oriented, an.star), an.star), oriented
+        # the graph's terms on the other core while the normals are oriented (torus, 50k points: 3.3 -> 2.4 s)
+        terms, oriented = beside(functools.partial(cut_terms, an.tri, an.dual, an.star), functools.partial(oriented_normals, an.tri))
+        an.cut = join_points(an.tri, cut_solid(an.tri, terms, oriented), an.star), oriented
     return an.cut
 
 

@@ -21,7 +21,7 @@ from printprep.backend import WORKERS
 from printprep.errors import BackendError, InputError
 from printprep.mca.tuning import NORMAL_NEIGHBOURS, PERTURBATION
 
-__all__ = ["Triangulation", "triangulate", "measure", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
+__all__ = ["Triangulation", "triangulate", "measure", "circumcentres", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
 
 # FACET_OTHERS[d][j]: the local vertex indices of the facet opposite vertex j
 # (orientation is fixed later, geometrically, against the opposite vertex).
@@ -314,9 +314,20 @@ def _circumradii(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray,
 
 
 def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    _, edges, det, num = _circumcentre_terms(coords, simplices)
+    longest = np.max([np.einsum("ij,ij->i", e, e) for e in edges], axis=0) ** 0.5
+    size = np.abs(det) / (6.0 if coords.shape[1] == 3 else 2.0)
+    flat = np.abs(det) <= FLAT_TOLERANCE * longest ** coords.shape[1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius = np.linalg.norm(num, axis=1) / (2.0 * np.abs(det))
+    radius[flat] = np.inf
+    return radius, size, flat, det > 0
+
+
+def _circumcentre_terms(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, np.ndarray]:
+    """(first vertex a, edges from it, determinant, numerator): the circumcentre is a + numerator / (2 det)."""
     a = coords[simplices[:, 0]]
     edges = [coords[simplices[:, k]] - a for k in range(1, simplices.shape[1])]
-    longest = np.max([np.einsum("ij,ij->i", e, e) for e in edges], axis=0) ** 0.5
     if coords.shape[1] == 3:
         u, v, w = edges
         vw, wu, uv = np.cross(v, w), np.cross(w, u), np.cross(u, v)
@@ -326,18 +337,27 @@ def _circumradii_block(coords: np.ndarray, simplices: np.ndarray) -> tuple[np.nd
             + np.einsum("ij,ij->i", v, v)[:, None] * wu
             + np.einsum("ij,ij->i", w, w)[:, None] * uv
         )
-        size = np.abs(det) / 6.0
     else:
         u, v = edges
         det = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
         uu, vv = np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)
         num = np.column_stack([v[:, 1] * uu - u[:, 1] * vv, u[:, 0] * vv - v[:, 0] * uu])
-        size = np.abs(det) / 2.0
-    flat = np.abs(det) <= FLAT_TOLERANCE * longest ** coords.shape[1]
+    return a, edges, det, num
+
+
+def circumcentres(tri: Triangulation) -> np.ndarray:
+    """(t, d) the simplices' circumcentres (normalised units, as ``tri.coords``), by the formula of their radii;
+    their centroids where flat."""
+    centre: np.ndarray = _by_chunks(_circumcentre_block, tri.simplices, tri.coords)
+    flat = np.flatnonzero(tri.flat)
+    centre[flat] = tri.coords[tri.simplices[flat]].mean(axis=1)
+    return centre
+
+
+def _circumcentre_block(coords: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    a, _, det, num = _circumcentre_terms(coords, simplices)
     with np.errstate(divide="ignore", invalid="ignore"):
-        radius = np.linalg.norm(num, axis=1) / (2.0 * np.abs(det))
-    radius[flat] = np.inf
-    return radius, size, flat, det > 0
+        return a + num / (2.0 * det)[:, None]  # type: ignore[no-any-return]
 
 
 def facet_radius(coords: np.ndarray, facets: np.ndarray) -> np.ndarray:

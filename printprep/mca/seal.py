@@ -20,12 +20,15 @@ normals and with the tetrahedra the points share (``oriented_normals``). The cut
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Any
+
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix, diags
 from scipy.sparse.linalg import cg
 
 from printprep.mca.boundary import boundary_normals, facet_area
-from printprep.mca.delaunay import Triangulation, ensure_normals
+from printprep.mca.delaunay import Triangulation, circumcentres, ensure_normals
 from printprep.mca.facet_graph import Dual
 from printprep.mca.manifold_repair import VertexStar
 from printprep.mca.tangent_planes import neighbour_sums, outward_normals
@@ -40,7 +43,7 @@ from printprep.mca.tuning import (
     SEAL_VOTE,
 )
 
-__all__ = ["oriented_normals", "cut_solid"]
+__all__ = ["oriented_normals", "cut_terms", "cut_solid", "CutTerms"]
 
 
 def oriented_normals(tri: Triangulation) -> np.ndarray:
@@ -98,8 +101,7 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
     across = 0.5 * (np.abs(np.einsum("ij,ij->i", step, normals[rows])) + np.abs(np.einsum("ij,ij->i", step, normals[cols])))
     near = np.sign(dot) * dot**2 * np.clip(1.0 - SEAL_ACROSS * across, 0.0, None)
     s = tri.simplices
-    corners = tri.coords[s]
-    side = _circumcentres(corners, tri.flat)[:, None, :] - corners  # (t, 4, 3): each vertex to the circumcentre
+    side = circumcentres(tri)[:, None, :] - tri.coords[s]  # (t, 4, 3): each vertex to the circumcentre
     side /= np.maximum(np.linalg.norm(side, axis=2, keepdims=True), 1e-300)
     along = np.einsum("tkj,tkj->tk", side, normals[s])
     along[tri.flat] = 0.0
@@ -118,21 +120,25 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
 _PAIRS = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])  # a tetrahedron's vertex pairs
 
 
-def _circumcentres(corners: np.ndarray, flat: np.ndarray) -> np.ndarray:
-    """(t, 3) the tetrahedra's circumcentres (their centroids where flat)."""
-    out = corners.mean(axis=1)
-    ok = ~flat
-    origin = corners[ok, 0]
-    rows = 2.0 * (corners[ok, 1:] - origin[:, None, :])
-    rhs = (corners[ok, 1:] ** 2).sum(axis=2) - (origin**2).sum(axis=1)[:, None]
-    out[ok] = np.linalg.solve(rows, rhs[:, :, None])[:, :, 0]
-    return out
+@dataclass
+class CutTerms:
+    """What the minimum cut's graph needs besides the normals' signs: the graph with its facets' costs, the hull
+    facets' costs, and for each point the tetrahedra in front of and behind it along its unoriented normal
+    (``normals``): orienting a normal only swaps the two. Found while the normals are oriented."""
+
+    graph: Any
+    hull: np.ndarray  # (t,) each tetrahedron's cost of being inside: its hull facets
+    normals: np.ndarray
+    front: np.ndarray
+    behind: np.ndarray
 
 
-def cut_solid(tri: Triangulation, dual: Dual, normals: np.ndarray, star: VertexStar) -> np.ndarray:
-    """(t,) the tetrahedra inside, by the minimum cut described in the module docstring."""
+def cut_terms(tri: Triangulation, dual: Dual, star: VertexStar) -> CutTerms:
+    """The cut's terms for ``tri`` (see ``CutTerms``), along the unoriented normals (``ensure_normals``)."""
     import maxflow
 
+    normals = ensure_normals(tri)
+    assert normals is not None
     t = tri.n_simplices
     spacing2 = tri.spacing**2  # (facet_area is in cloud units)
     graph = maxflow.Graph[float]()
@@ -141,15 +147,27 @@ def cut_solid(tri: Triangulation, dual: Dual, normals: np.ndarray, star: VertexS
     j_a = _facet_towards(tri, dual.pair_a, dual.pair_b)
     area = facet_area(tri, dual.pair_a, j_a) / spacing2
     graph.add_edges(dual.pair_a, dual.pair_b, SEAL_AREA * area, SEAL_AREA * area)
-    source = np.zeros(t)
-    sink = np.zeros(t)
     # hull facets: the exterior is outside, so a tetrahedron inside pays for its hull facets
+    hull = np.zeros(t)
     t_h, j_h = np.nonzero(tri.neighbors < 0)
-    np.add.at(source, t_h, SEAL_AREA * facet_area(tri, t_h, j_h) / spacing2)
+    np.add.at(hull, t_h, SEAL_AREA * facet_area(tri, t_h, j_h) / spacing2)
     front, behind = _front_and_behind(tri, normals, star)
+    return CutTerms(graph, hull, normals, front, behind)
+
+
+def cut_solid(tri: Triangulation, terms: CutTerms, oriented: np.ndarray) -> np.ndarray:
+    """(t,) the tetrahedra inside, by the minimum cut described in the module docstring, with the normals
+    ``oriented`` (each ``terms.normals``' or its opposite)."""
+    t = tri.n_simplices
+    turned = np.einsum("ij,ij->i", oriented, terms.normals) < 0
+    front = np.where(turned, terms.behind, terms.front)
+    behind = np.where(turned, terms.front, terms.behind)
+    source = terms.hull.copy()
+    sink = np.zeros(t)
     np.add.at(source, front, SEAL_VOTE)
     np.add.at(sink, behind, SEAL_VOTE)
     nodes = np.arange(t)
+    graph = terms.graph
     graph.add_grid_tedges(nodes, source, sink)
     graph.maxflow()
     inside = graph.get_grid_segments(nodes)  # True: on the sink's side

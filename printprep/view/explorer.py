@@ -14,6 +14,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,6 @@ __all__ = ["Explorer", "Job", "KEEP", "RULES"]
 KEEP = 8  # meshes kept for the page (the latest ones); an older one is meshed again when asked for
 RULES = ("auto", "median", "all-points", "one-region")  # the marks on the slider besides the ladder's rungs
 SLIDER_STEPS = 1000
-IDLE = 0.5  # s without a request before the engine works ahead (``_find_cut``)
 
 
 @dataclass
@@ -74,6 +74,7 @@ class Explorer:
         self._jobs: OrderedDict[int, Job] = OrderedDict()
         self._queue: list[Job] = []
         self._lock = threading.Condition()
+        self._sending = threading.Lock()  # the worker's requests and request()'s "moved on" share the pipe
         self._next = 1
         self._closed = False
         self._worker = threading.Thread(target=self._work, name="printprep-view", daemon=True)
@@ -110,10 +111,11 @@ class Explorer:
             self._jobs.popitem(last=False)
         return job
 
-    def _ask(self, request: tuple[Any, ...], say: Any, show: Any = None) -> Any:
+    def _ask(self, request: tuple[Any, ...], say: Any, show: Any = None, tell: Any = None) -> Any:
         """Send the engine a request; its progress lines go to ``say``, the mesh it made (before its checks) to
-        ``show``; its answer is returned, its failure raised."""
-        self._conn.send(request)
+        ``show``, its figures before PyMeshLab's checks to ``tell``; its answer is returned, its failure raised."""
+        with self._sending:
+            self._conn.send(request)
         while True:
             try:
                 kind, value = self._conn.recv()
@@ -126,6 +128,9 @@ class Explorer:
             elif kind == "part":
                 if show is not None:
                     show(value)
+            elif kind == "figures":
+                if tell is not None:
+                    tell(value)
             elif kind == "failed":
                 raise InputError(value)
             else:
@@ -146,7 +151,7 @@ class Explorer:
                 if self.kind == "mesh":
                     job.state = "superseded"
                     continue
-                self._meshed(job, self._ask(("mesh", job.alpha, job.solid), self._progress(job), self._drawable(job)))
+                self._meshed(job, self._ask(("mesh", job.alpha, job.solid), self._progress(job), self._drawable(job), self._told(job)))
                 job.state = "done"
             except PrintprepError as exc:
                 job.state, job.message = "failed", str(exc)
@@ -177,6 +182,12 @@ class Explorer:
             job.payload = mesh_payload(part, centre=self.centre)
 
         return show
+
+    def _told(self, job: Job) -> Any:
+        def tell(figures: dict[str, Any]) -> None:  # all but PyMeshLab's checks, which follow
+            job.figures = figures
+
+        return tell
 
     def _prepared(self, info: dict[str, Any]) -> None:
         self.kind = info["kind"]
@@ -209,10 +220,13 @@ class Explorer:
         parse_alpha(text)  # a bad value is an error now, not a job
         with self._lock:
             for job in self._jobs.values():
-                if job.alpha == text and job.solid == solid and job.payload and job.state == "done":
+                if job.alpha == text and job.solid == solid and job.payload and job.state == "done" and not job.figures.get("pending"):
                     return job
             for job in self._queue:
                 job.state = "superseded"
+            if any(j.state == "running" for j in self._jobs.values()) and self._conn is not None:
+                with self._sending:  # the running mesh's checks give way (a crust's took 30 s)
+                    self._conn.send(("moved_on",))
             job = self._new_job(text, solid)
             self._queue[:] = [job]
             self._lock.notify_all()
@@ -312,22 +326,33 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
     def show(part: Mesh) -> None:
         conn.send(("part", part))
 
-    ahead = False  # the minimum cut looked for ahead, once the page first fell idle
+    def tell(figures: dict[str, Any]) -> None:
+        conn.send(("figures", figures))
+
+    def moved_on() -> bool:  # the page asked for another alpha (the explorer says so while this one is checked)
+        return bool(conn.poll())
+
+    ahead: _CutAhead | None = None
     while True:
         try:
-            if analysis is not None and not ahead and not conn.poll(IDLE):
-                ahead = True
-                _find_cut(analysis)
+            waiting = [conn] if ahead is None or ahead.collected else [conn, ahead.conn]
+            if conn not in mp_wait(waiting):  # the cut came: kept here, its helper gone
+                assert ahead is not None and analysis is not None
+                ahead.collect(analysis)
                 continue
             request = conn.recv()
         except (EOFError, OSError):
             return
+        if request[0] == "moved_on":  # said while a mesh was checked: it was, or is no longer
+            continue
         try:
             if request[0] == "prepare":
                 analysis, info = _prepare(source, factor, max_points, voxel, say)
                 conn.send(("done", info))
+                if analysis is not None:
+                    ahead = _CutAhead(analysis)
             else:
-                conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say, show)))
+                conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say, show, tell, moved_on)))
         except PrintprepError as exc:
             conn.send(("failed", str(exc)))
         except MemoryError:
@@ -339,16 +364,60 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
             conn.send(("failed", f"internal error ({type(exc).__name__}); see the terminal"))
 
 
-def _find_cut(an: Any) -> None:
-    """The solid of the alphas where the carving leaks, found while the page is idle (2-5 s for 50k points),
-    so that a move below the sealing alpha answers in under a second; a failure here is met again, and
-    reported, when such an alpha is asked for."""
+class _CutAhead:
+    """The minimum cut (the solid of every alpha where the carving leaks) found in a helper process, forked once
+    the cloud is triangulated, on the other core while the engine meshes the first alpha: a move below the sealing
+    alpha then waits only for what is left of it (``Analysis.cut_ahead``), not for all of it (the torus at 50k
+    points: 3.3 s). It shares the triangulation by the fork; it sends the cut back, or None (no cut applies to the
+    cloud, or it failed: the engine then finds it itself when asked, and reports the failure)."""
+
+    def __init__(self, an: Any) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self.conn, child = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_cut_child, args=(child, an), name="printprep-view-cut", daemon=True)
+        self._proc.start()
+        child.close()
+        self.collected = False
+        self._cut: Any = None
+        an.cut_ahead = self.result
+
+    def result(self) -> Any:
+        """The cut (waiting for it) or None."""
+        if not self.collected:
+            try:
+                self._cut = self.conn.recv()
+            except (EOFError, OSError):
+                self._cut = None
+            self.conn.close()
+            self._proc.join()
+            self.collected = True
+        cut, self._cut = self._cut, None
+        return cut
+
+    def collect(self, an: Any) -> None:
+        """The helper is done: its cut goes where ``extract`` looks for it."""
+        if an.cut_ahead == self.result:
+            an.cut_ahead = None
+            an.cut = self.result() if an.cut is None else an.cut
+        else:
+            self.result()
+
+
+def _cut_child(conn: Any, an: Any) -> None:
+    import signal
+
+    from printprep.backend import die_with_parent
     from printprep.mca.algorithm import find_cut
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
     try:
-        find_cut(an)
-    except (PrintprepError, MemoryError):
-        pass
+        conn.send(an.cut if find_cut(an) else None)
+    except Exception:  # noqa: BLE001 - the engine finds the cut itself when asked, and reports why it failed
+        conn.send(None)
+    conn.close()
 
 
 def _prepare(source: Path, factor: float, max_points: int | None, voxel: float | None, say: Any) -> tuple[Any, dict[str, Any]]:
@@ -385,7 +454,7 @@ def _marks(an: Any) -> dict[str, Any]:
     return marks
 
 
-def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, say: Any, show: Any) -> dict[str, Any]:
+def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, say: Any, show: Any, tell: Any, moved_on: Any) -> dict[str, Any]:
     from printprep.mca import extract
     from printprep.mca.alpha import parse_alpha
 
@@ -393,7 +462,7 @@ def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, sa
     part = Mesh(res.mesh.vertices * factor, res.mesh.faces, source.stem)
     show(part)
     say("checking the result")
-    figures = _figures(part, res, factor)
+    figures = _figures(part, res, factor, early=tell, moved_on=moved_on)
     figures["alpha_value"], figures["rule"] = float(res.alpha), res.rule
     rungs = None
     if res.rule == "auto" and "ladder" in res.stats:
@@ -401,21 +470,44 @@ def _mesh(an: Any, source: Path, factor: float, alpha_text: str, solid: bool, sa
     return {"figures": figures, "rungs": rungs}  # the part went before, by ``show``
 
 
-def _figures(part: Mesh, res: Any, factor: float) -> dict[str, Any]:
+def _figures(part: Mesh, res: Any, factor: float, *, early: Any = None, moved_on: Any = None) -> dict[str, Any]:
+    """The mesh's figures, as ``printprep mesh`` checks it. PyMeshLab's checks run in their child (a crust's
+    self-intersections can take half a minute): ``early`` gets the figures without them at once, and when
+    ``moved_on()`` says the page asked for another alpha, they are dropped and the figures say so."""
+    from printprep.validate import start_validation
+
+    stats = res.stats if res is not None else {}
+    pending = start_validation(part)
+    if early is not None and not pending.ready():
+        early(_read(part, pending.provisional(), stats, factor, "checking pinched vertices and self-intersections"))
+    while moved_on is not None and not pending.ready(0.05):
+        if moved_on():
+            figures = _read(part, pending.provisional(), stats, factor, "pinched vertices and self-intersections not checked: another alpha was asked for")
+            pending.cancel()
+            return figures
+    return _read(part, pending.result(), stats, factor, "")
+
+
+def _read(part: Mesh, val: Any, stats: dict[str, Any], factor: float, pending: str) -> dict[str, Any]:
+    """The figures of a validation; ``pending``: why PyMeshLab's checks are not in it yet ("" once they are).
+    Printable is then None (not known) unless another check already failed."""
     from printprep.validate import cloud_verdict
 
-    val, one_view = cloud_verdict(part, res.stats if res is not None else {}, factor, base=False)
+    val, one_view = cloud_verdict(part, stats, factor, base=False, validation=val)
+    waiting = {"non_manifold_vertices", "self_intersections"} if pending else set()
+    failed = [c.name for c in val.failed if c.name not in waiting] + ([one_view.name] if one_view is not None and not one_view.passed else [])
     figures: dict[str, Any] = {
         "faces": len(part.faces),
         "shells": val.metrics["shells"],
         "watertight": val.count("boundary_edges") == 0 and val.count("non_manifold_edges") == 0,
-        "printable": val.printable and (one_view is None or one_view.passed),
-        "failed": [c.name for c in val.failed] + ([one_view.name] if one_view is not None and not one_view.passed else []),
+        "printable": False if failed else (None if pending else True),
+        "failed": failed,
+        "pending": pending,
         "volume_mm3": float(val.metrics["volume_mm3"]),
         "size_mm": [float(x) for x in val.metrics["size_mm"]],
     }
-    if res is not None and "fidelity" in res.stats:
-        fid = res.stats["fidelity"]
+    if "fidelity" in stats:
+        fid = stats["fidelity"]
         figures["fidelity"] = {"points": int(fid["points"]), "within": int(fid["points"] - fid["points_off"]),
                                "tolerance_mm": float(fid["tolerance"] * factor), "unscanned_share": float(fid["unscanned_share"])}
     return figures

@@ -44,7 +44,8 @@
     $('f-faces').textContent = f.faces.toLocaleString('en');
     $('f-shells').textContent = f.shells;
     yesNo($('f-watertight'), f.watertight);
-    yesNo($('f-printable'), f.printable, f.printable ? '' : `: ${f.failed.join(', ')}`);
+    if (f.printable === null) { $('f-printable').textContent = f.pending; $('f-printable').className = 'busy'; }
+    else yesNo($('f-printable'), f.printable, f.printable ? '' : `: ${f.failed.join(', ')}` + (f.pending ? `; ${f.pending}` : ''));
     $('f-volume').textContent = `${fmt(f.volume_mm3, 6)} mm³`;
     $('f-size').textContent = f.size_mm.map((x) => fmt(x)).join(' × ') + ' mm';
     $('f-fidelity').textContent = f.fidelity
@@ -65,6 +66,7 @@
         viewer.setMesh(bytes);
         drawn = id;
       }
+      if (job.state === 'running' && job.figures && job.figures.faces !== undefined) figures(job);
       if (job.state === 'done') {
         shown = id; page.shownJob = id;
         figures(job);
@@ -77,7 +79,7 @@
       if (job.state === 'failed') { status(job.message, 'error'); page.errors.push(job.message); return; }
       if (job.state === 'superseded') return;
       status(`alpha ${job.alpha}: ${job.message || job.state}`, 'busy');
-      await new Promise((r) => setTimeout(r, 250));
+      await new Promise((r) => setTimeout(r, 50));
     }
   }
 
