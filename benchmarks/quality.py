@@ -3,13 +3,15 @@
     .venv/bin/python benchmarks/quality.py c3d_spot.obj 20000 1 2 3 4 5 6 7 8 9 10 11 12 13 14
     .venv/bin/python benchmarks/quality.py trimesh_20mm-xyz-cube.stl 50000 1 2 3 --noise 0.0002
     .venv/bin/python benchmarks/quality.py torus 20000 1 2 3 4 5 6    # generated: major radius 40 mm, minor 14 mm
+    .venv/bin/python benchmarks/quality.py cup 50000 1 2 3            # generated thin walls: cup, tube, plate (below)
 
 For each sampling seed: `surface_sample` (as the tests do), `mesh_cloud` with the defaults, then
 - p99, max: 99th percentile and maximum distance from 10k samples of the output surface (trimesh,
   seed 5) to the ground truth, % of the bounding-box diagonal (bar: p99 <= 0.4%);
 - volume: error against the ground truth, % (bar: within 1%);
 - over, worst: input points farther than 0.5% of the diagonal from the output, and the farthest (bar: none);
-- watertight, multiple: trimesh's watertightness, and alpha in point spacings.
+- watertight, multiple: trimesh's watertightness, and alpha in point spacings;
+- genus: manifold3d's, of the output (the truth: 0, the torus and the tube 1; a higher genus is a tunnel or a handle).
 Seeds run two at a time, one process each. Qhull unless PRINTPREP_DELAUNAY says otherwise. (The surface
 samples depend on the order of the faces: the same surface with its faces listed differently moves p99 by up
 to about 0.015%; compare faces, not p99, to show that a change is neutral.)
@@ -27,6 +29,41 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def _torus():  # noqa: ANN202 - a shape of another kind: genus 1, much of it on the convex hull
+    import trimesh
+
+    return trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
+
+
+def _solid(manifold):  # noqa: ANN001, ANN202
+    import numpy as np
+    import trimesh
+
+    mesh = manifold.to_mesh()
+    return trimesh.Trimesh(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts))
+
+
+def _cup():  # noqa: ANN202 - thin walls: 30 x 30 x 20 mm, walls and floor 1 mm
+    from manifold3d import Manifold
+
+    return _solid(Manifold.cube([30, 30, 20]) - Manifold.cube([28, 28, 20]).translate([1, 1, 1]))
+
+
+def _tube():  # noqa: ANN202 - a pipe 40 mm long, 20 mm across, its wall 1.2 mm (genus 1)
+    from manifold3d import Manifold
+
+    return _solid(Manifold.cylinder(40, 10, 10, 96) - Manifold.cylinder(42, 8.8, 8.8, 96).translate([0, 0, -1]))
+
+
+def _plate():  # noqa: ANN202 - a plate 60 x 40 x 0.8 mm
+    import trimesh
+
+    return trimesh.creation.box((60.0, 40.0, 0.8))
+
+
+GENERATED = {"torus": _torus, "cup": _cup, "tube": _tube, "plate": _plate}
+
+
 def one(name: str, n: int, seed: int, noise: float) -> dict:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     sys.path.insert(0, str(ROOT / "tests"))
@@ -39,8 +76,8 @@ def one(name: str, n: int, seed: int, noise: float) -> dict:
 
     from conftest import surface_sample
 
-    if name == "torus":  # a shape of another kind, generated: genus 1, much of it on the convex hull
-        truth = trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
+    if name in GENERATED:
+        truth = GENERATED[name]()
         pts = trimesh.sample.sample_surface(truth, n, seed=seed)[0]
         if noise:
             pts = pts + np.random.default_rng(seed + 1).normal(scale=noise * truth.scale, size=pts.shape)
@@ -62,12 +99,13 @@ def one(name: str, n: int, seed: int, noise: float) -> dict:
         "watertight": bool(out.is_watertight),
         "multiple": round(float(res.alpha / res.spacing), 2),
         "flipped": int(res.stats.get("simplices_flipped", 0)),
+        "genus": None if (solid := res.mesh.to_manifold()[0]) is None else solid.genus(),
     }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mesh", help="a file in tests/data/meshes, or torus")
+    ap.add_argument("mesh", help="a file in tests/data/meshes, or one made here: " + ", ".join(GENERATED))
     ap.add_argument("points", type=int)
     ap.add_argument("seeds", type=int, nargs="+")
     ap.add_argument("--noise", type=float, default=0.0, help="Gaussian sigma, a share of the diagonal")

@@ -35,7 +35,7 @@ from printprep.errors import InputError
 from printprep.io.clouds import merge_duplicates
 from printprep.mca.alpha import Spectrum, auto_alpha, compared_alphas, resolve_alpha, rule_of, spectrum
 from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_normals_after, compact, written_points
-from printprep.mca.creases import creases
+from printprep.mca.creases import creases, fill_behind
 from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
 from printprep.mca.facet_graph import Dual, dual_graph
 from printprep.mca.fidelity import explain_open_scan, fidelity
@@ -53,6 +53,8 @@ from printprep.mca.tuning import (
     CREASE_ROUGHNESS,
     DENSE_MULTIPLE,
     FIDELITY_MAX_SHARE,
+    FILL_PASSES,
+    FILL_REACH,
     ONE_VIEW_SHARE,
     PLANAR_TOLERANCE,
     PLATEAU_TOLERANCE,
@@ -415,14 +417,17 @@ def _solid(
         pocket, sums = _pockets_and_normals(an, alpha) if step is None else step
         carved, mask = mask, mask & ~pocket
         # the normals are turned out of the pocketed solid (out of the carved one: cube 20k, 17 -> 37 points over)
-        normals = outward_normals(tri, boundary_normals_after(tri, sums, carved, mask))
+        sums = boundary_normals_after(tri, sums, carved, mask)
+        normals = outward_normals(tri, sums)
         # the clearance clears the scan's noise too: at 0.1 spacings, noise of 0.15 spacings (a torus, 270k points,
         # 0.02% of the diagonal) had creases peel 272k tetrahedra off and make_manifold flip 52k back
         an.noise = noise_level(tri) if an.noise is None else an.noise
         clearance = max(CREASE_CLEARANCE * an.spacing, CREASE_NOISE * an.noise)
+        pocketed = mask
         mask, creased = creases(tri, mask, normals, clearance=clearance, reach=CREASE_REACH * an.spacing,
                                 max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
-        stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased)
+        mask, filled = _fill_behind(an, mask, normals, sums, pocketed, clearance, alpha)
+        stats.update(simplices_in_pockets=int(pocket.sum()), simplices_in_creases=creased, simplices_filled_behind=filled)
     mask, flipped = make_manifold(tri, dual, mask, alpha=alpha, carved=not sealing, star=an.star)
     depth = (UNCOVER_DEPTH if dense or sealing else UNCOVER_DEPTH_SPARSE) * an.spacing
     uncovered = functools.partial(_uncovered, an, alpha=alpha, depth=depth, normals=normals)
@@ -435,6 +440,30 @@ def _solid(
     mask, dropped = drop_small_regions(dual, mask, tri.size, min_region, components=regions)
     stats.update(simplices_flipped=flipped, simplices_uncovered=count, regions_dropped=dropped)
     return mask, None if dropped else surface, stats
+
+
+def _fill_behind(
+    an: Analysis, mask: np.ndarray, normals: tuple[np.ndarray, np.ndarray], sums: np.ndarray, before: np.ndarray, clearance: float,
+    alpha: float,
+) -> tuple[np.ndarray, int]:
+    """``fill_behind`` pass by pass, up to FILL_PASSES: the first with ``normals`` (the creases'), each next with
+    the normals turned out of the solid filled so far (``sums``: ``boundary_normals`` of the solid ``before``).
+    A tunnel through a thin wall turns the normals round it inward, and each pass leaves fewer of them to the
+    next (the 0.8 mm plate, 100k points: 2,944, 306, 80, ... simplices; a part without thin walls: the second
+    pass fills none). (mask, simplices filled)."""
+    tri, total = an.tri, 0
+    assert an.gap is not None and an.sides is not None
+    reach = max(CREASE_REACH * an.spacing, FILL_REACH * alpha)
+    for k in range(FILL_PASSES):
+        if k:
+            sums = boundary_normals_after(tri, sums, before, mask)
+            before, normals = mask, outward_normals(tri, sums)
+        mask, filled = fill_behind(tri, mask, normals, clearance=clearance, reach=reach, max_radius=FILL_REACH * alpha,
+                                   max_roughness=CREASE_ROUGHNESS, gap=an.gap, sides=an.sides)
+        total += filled
+        if filled == 0:
+            break
+    return mask, total
 
 
 def _uncovered(

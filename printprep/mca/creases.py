@@ -1,8 +1,11 @@
-"""Creases: what lies outside the samples' tangent planes, for dense clouds.
+"""Creases: what lies outside the samples' tangent planes, for dense clouds, and what lies inside them.
 
-Takes a solid mask and the outward point normals (``tangent_planes.outward_normals``); carves, from
-the boundary in, the simplices that lie outside the tangent plane of their nearest sample, where an
-alpha ball cannot reach (the floor of a groove meeting its wall). ``make_manifold`` runs after.
+Takes a solid mask and the outward point normals (``tangent_planes.outward_normals``); ``creases``
+carves, from the boundary in, the simplices that lie outside the tangent plane of their nearest
+sample, where an alpha ball cannot reach (the floor of a groove meeting its wall); ``fill_behind``
+fills back, from the boundary in, the carved simplices that lie inside it, where an alpha ball got in
+(the inside of a wall about as thin as two alphas, entered through a gap in its sampling).
+``make_manifold`` runs after.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from printprep.mca.boundary import boundary_simplices, distinct
 from printprep.mca.delaunay import Triangulation
 from printprep.mca.tangent_planes import crease_sides, sample_gap
 
-__all__ = ["creases"]
+__all__ = ["creases", "fill_behind"]
 
 
 def creases(
@@ -62,3 +65,43 @@ def creases(
         nxt = tri.neighbors[go].ravel()
         cand = np.unique(nxt[nxt >= 0])
     return solid, removed
+
+
+def fill_behind(
+    tri: Triangulation, solid: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *, clearance: float, reach: float,
+    max_radius: float, max_roughness: float, gap: np.ndarray, sides: tuple[np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, int]:
+    """Fill, from the boundary in, the carved simplices that lie inside the surface the samples span.
+
+    A wall about as thin as two alphas (a plate, a cup's or a pipe's wall) holds simplices whose circumradius
+    is about alpha: where the sampling of one of its faces has a gap wider than alpha, the carving gets in and
+    eats a tunnel through the wall (a 60 x 40 x 0.8 mm plate, 100k points: genus 30, 1.5% of its core gone).
+    A carved simplex whose centroid lies more than ``clearance`` inside the tangent plane of its nearest
+    vertex (``creases``' test, mirrored) is inside the part and filled back; only one of circumradius at most
+    ``max_radius`` within ``reach`` of that vertex: the thin wall's own simplices. (Without the radius bound,
+    flat slivers of huge circumradius lying in a flat face were filled too, and made small handles: Spot at
+    100k points, genus 3 -> 29.) Round by round from the solid's boundary, as ``creases``. Returns (solid,
+    simplices filled); ``gap``: ``sample_gap(tri)``; ``sides``: ``crease_sides(tri, max_roughness)``."""
+    assert tri.roughness is not None and tri.normals is not None
+    if not np.median(tri.roughness) < max_roughness:
+        return solid, 0
+    vectors, valid = normals
+    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
+    solid = solid.copy()
+    lo = clearance / tri.scale
+    allowed = ~tri.flat & (gap <= reach) & (tri.radius <= max_radius)
+    t_b, j_b = boundary_simplices(tri, solid)
+    cand = tri.neighbors[t_b, j_b]
+    cand = np.unique(cand[cand >= 0])
+    filled = 0
+    while len(cand):
+        cand = cand[~solid[cand] & allowed[cand]]
+        q, side = sides[0][cand], sides[1][cand]
+        go = cand[valid[q] & (side * turned[q] < -lo)]
+        if len(go) == 0:
+            break
+        solid[go] = True
+        filled += len(go)
+        nxt = tri.neighbors[go].ravel()
+        cand = np.unique(nxt[nxt >= 0])
+    return solid, filled

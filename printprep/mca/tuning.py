@@ -10,7 +10,7 @@ from __future__ import annotations
 __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_SPREAD", "NOISY",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
-    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS",
+    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS", "FILL_REACH", "FILL_PASSES",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS", "SEAL_SIDE", "SEAL_SEED_PULL",
     "SEAL_ORIENT_TOLERANCE", "SEAL_ORIENT_ROUNDS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
@@ -61,6 +61,12 @@ CREASE_CLEARANCE = 0.1  # cube 20k, 6 seeds: surface p99 0.53-0.56% without crea
 CREASE_NOISE = 2.0  # ... or this many times the scan's noise (tangent_planes.noise_level), if larger: clean Spot reads 0.02-0.04 spacings
 CREASE_REACH = 3.0  # without a reach, tunnels 12% of the diagonal deep into the cube; 2: p99 up to 0.38%
 CREASE_ROUGHNESS = 0.01  # a cloud whose median roughness is above it gets no creases (a few dozen points)
+# filled back: a carved simplex of circumradius at most FILL_REACH x alpha, as near its nearest vertex, whose
+# centroid lies over the creases' clearance inside that vertex's tangent plane (a thin wall's inside), in up to
+# FILL_PASSES passes. A 1 mm-walled cup, 50k points: surface p99 0.64 -> 0.14%, 39 -> 0 points over 0.5%; a pipe
+# with a 1.2 mm wall, 20k points: p99 1.06 -> 0.14%, genus 44 -> 3 (truth 1); Spot, the cube, a torus: within noise
+FILL_REACH = 1.5  # 1.0: the 0.8 mm plate's core 0.17% gone against 0.02%; unbounded radius: handles in flat faces
+FILL_PASSES = 5
 
 # -- sealing partial scans (seal.py) ------------------------------------------------------------------
 SEAL_VOTE = 16.0  # each sample's vote for its tetrahedron in front (outside) and behind (inside); under 8, Spot came out hollow
