@@ -16,3 +16,24 @@ def dovetail_block() -> trimesh.Trimesh:
     part = part + manifold3d.Manifold.cube([1.2, 18.0, 8.0]).translate([19.4, 6.0, 25.0])
     out = part.to_mesh()
     return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=False)
+
+
+def _trimesh(part: manifold3d.Manifold) -> trimesh.Trimesh:
+    out = part.to_mesh()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=False)
+
+
+def cup() -> trimesh.Trimesh:
+    """An open box 30 x 30 x 20 mm whose walls and floor are 1 mm thick: thin walls, with edges."""
+    return _trimesh(manifold3d.Manifold.cube([30.0, 30.0, 20.0]) - manifold3d.Manifold.cube([28.0, 28.0, 20.0]).translate([1.0, 1.0, 1.0]))
+
+
+def pipe() -> trimesh.Trimesh:
+    """A pipe 40 mm long and 20 mm across, its wall 1.2 mm thick (genus 1): a thin curved wall."""
+    outer = manifold3d.Manifold.cylinder(40.0, 10.0, 10.0, 96)
+    return _trimesh(outer - manifold3d.Manifold.cylinder(42.0, 8.8, 8.8, 96).translate([0.0, 0.0, -1.0]))
+
+
+def plate() -> trimesh.Trimesh:
+    """A plate 60 x 40 x 0.8 mm."""
+    return trimesh.creation.box((60.0, 40.0, 0.8))

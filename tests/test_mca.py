@@ -183,6 +183,42 @@ def test_pockets_open_grooves_but_never_a_thin_part() -> None:
     assert validate(res.mesh).printable
 
 
+def test_no_tunnels_through_a_thin_wall() -> None:
+    """A pipe's 1.2 mm wall sampled with 20k points is about two alphas thick: the carving got in through the
+    gaps of its sampling and ate tunnels through it (genus 44, volume -3.8%, measured); the simplices inside
+    the wall's tangent planes are filled back (genus 3, -0.2%)."""
+    import trimesh
+
+    from shapes import pipe
+
+    truth = pipe()
+    pts = trimesh.sample.sample_surface(truth, 20_000, seed=1)[0]
+    res = mesh_cloud(pts)
+    assert res.stats["simplices_filled_behind"] > 0
+    solid, status = res.mesh.to_manifold()
+    assert status == "NoError" and solid.genus() <= 5  # the truth's: 1
+    assert res.mesh.volume == pytest.approx(truth.volume, rel=0.01)
+    sample = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 10_000, seed=5)[0]
+    _, d, _ = closest_point(truth, sample)
+    assert np.percentile(d, 99) < 0.003 * truth.scale  # a tunnel's walls cross the wall: p99 1.06% before, 0.14% now
+
+
+def test_no_pockets_where_the_walls_are_thinner_than_the_tangent_planes_reach() -> None:
+    """A cup with 1 mm walls sampled with 20k points: each point's 16 nearest span both faces of its wall, and
+    every piece of a wall is shallow and open on both faces, so pockets dug the walls out (volume -22%, genus
+    231, measured); with no pockets where the tangent planes do not hold: +0.8%, genus 11."""
+    import trimesh
+
+    from shapes import cup
+
+    truth = cup()
+    res = mesh_cloud(trimesh.sample.sample_surface(truth, 20_000, seed=1)[0])
+    assert res.stats["simplices_in_pockets"] == 0
+    solid, status = res.mesh.to_manifold()
+    assert status == "NoError" and solid.genus() < 30
+    assert res.mesh.volume == pytest.approx(truth.volume, rel=0.02)
+
+
 def test_no_pockets_where_the_cloud_has_large_holes() -> None:
     """The PCL bunny seals only at 12 point spacings (its base is unscanned): below that alpha the
     carving reaches the inside through the base, and pockets carved at every rung of the auto ladder

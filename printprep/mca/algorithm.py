@@ -580,6 +580,13 @@ def _pockets_and_normals(an: Analysis, alpha: float) -> tuple[np.ndarray, np.nda
             an.star = VertexStar(tri)
         return sums
 
+    ensure_normals(tri)
+    assert tri.roughness is not None
+    if not np.median(tri.roughness) < CREASE_ROUGHNESS:
+        # Most neighbourhoods not flat: walls thinner than the 16 nearest points' reach (a cup with 1 mm walls
+        # at 20k points: 87% of its points), so each piece of a wall is shallow and open on both of its faces,
+        # and carved as a pocket: -22% of the volume, genus 231. No pockets there, as no creases.
+        return np.zeros(an.dual.n, bool), normals_and_star()
     sums, pocket = beside(normals_and_star, lambda: pockets(tri, an.dual, alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=an.gap))
     return pocket, sums
 
