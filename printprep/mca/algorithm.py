@@ -60,6 +60,7 @@ from printprep.mca.tuning import (
     PLATEAU_TOLERANCE,
     POCKET_DEPTH,
     POCKET_MOUTH,
+    POCKET_ROUGHNESS,
     POCKET_RUNGS,
     REGION_SHARE,
     SEAL_ROUGHNESS,
@@ -582,10 +583,10 @@ def _pockets_and_normals(an: Analysis, alpha: float) -> tuple[np.ndarray, np.nda
 
     ensure_normals(tri)
     assert tri.roughness is not None
-    if not np.median(tri.roughness) < CREASE_ROUGHNESS:
-        # Most neighbourhoods not flat: walls thinner than the 16 nearest points' reach (a cup with 1 mm walls
-        # at 20k points: 87% of its points), so each piece of a wall is shallow and open on both of its faces,
-        # and carved as a pocket: -22% of the volume, genus 231. No pockets there, as no creases.
+    if not np.median(tri.roughness) < POCKET_ROUGHNESS:
+        # Walls thinner than the 16 nearest points' reach, which then span both faces of a wall: each piece of a
+        # wall is shallow and open on both of its faces, and was carved as a pocket (a cup with 1 mm walls at 20k
+        # points: volume -22%, genus 231). No pockets there.
         return np.zeros(an.dual.n, bool), normals_and_star()
     sums, pocket = beside(normals_and_star, lambda: pockets(tri, an.dual, alpha, rungs, depth=POCKET_DEPTH, mouth=POCKET_MOUTH, gap=an.gap))
     return pocket, sums

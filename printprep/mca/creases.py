@@ -90,9 +90,9 @@ def fill_behind(
     solid = solid.copy()
     lo = clearance / tri.scale
     allowed = ~tri.flat & (gap <= reach) & (tri.radius <= max_radius)
-    t_b, j_b = boundary_simplices(tri, solid)
-    cand = tri.neighbors[t_b, j_b]
-    cand = np.unique(cand[cand >= 0])
+    cand = np.flatnonzero(allowed & ~solid)
+    across = tri.neighbors[cand]
+    cand = cand[((across >= 0) & solid[across]).any(axis=1)]  # next to the solid
     filled = 0
     while len(cand):
         cand = cand[~solid[cand] & allowed[cand]]

@@ -10,7 +10,7 @@ from __future__ import annotations
 __all__ = [
     "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_SPREAD", "NOISY",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
-    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS", "FILL_REACH", "FILL_PASSES",
+    "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "POCKET_ROUGHNESS", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS", "FILL_REACH", "FILL_PASSES",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS", "SEAL_SIDE", "SEAL_SEED_PULL",
     "SEAL_ORIENT_TOLERANCE", "SEAL_ORIENT_ROUNDS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
@@ -51,6 +51,10 @@ REGION_SHARE = 0.001  # the solid rules drop regions holding less than this shar
 # and 2.75: 14 points over 0.5% of the diagonal; every other rung: 164; every quarter: 14 at 4x the time
 POCKET_RUNGS = (2.0, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5)
 POCKET_DEPTH, POCKET_MOUTH = 1.5, 1.0  # depth 1 or mouth 0.5: worse; 2 or 2: the same
+# no pockets in a cloud whose median roughness (delaunay.ensure_normals) is above this: its 16 nearest points span
+# both faces of its walls (a cup with 1 mm walls at 20k points: 0.146). Noise reads far less: Spot, a torus and a
+# plate at 270k-1M points with noise of 0.02-0.05% of the diagonal (0.36-0.46 spacings): 0.015-0.027
+POCKET_ROUGHNESS = 0.1
 # the alphas (spacings) auto compares on a dense cloud, for which the escape radii are found first
 AUTO_ESCAPE = (min(AUTO_LADDER[0], POCKET_RUNGS[0]), 8.0)
 
