@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/quality.py c3d_spot.obj 20000 1 2 3 4 5 6 7 8 9 10 11 12 13 14
     .venv/bin/python benchmarks/quality.py trimesh_20mm-xyz-cube.stl 50000 1 2 3 --noise 0.0002
     .venv/bin/python benchmarks/quality.py torus 20000 1 2 3 4 5 6    # generated: major radius 40 mm, minor 14 mm
-    .venv/bin/python benchmarks/quality.py cup 50000 1 2 3            # generated thin walls: cup, tube, plate (below)
+    .venv/bin/python benchmarks/quality.py cup 50000 1 2 3            # thin walls made in tests/shapes.py: cup, pipe, plate
 
 For each sampling seed: `surface_sample` (as the tests do), `mesh_cloud` with the defaults, then
 - p99, max: 99th percentile and maximum distance from 10k samples of the output surface (trimesh,
@@ -35,33 +35,14 @@ def _torus():  # noqa: ANN202 - a shape of another kind: genus 1, much of it on 
     return trimesh.creation.torus(40.0, 14.0, major_sections=256, minor_sections=128)
 
 
-def _solid(manifold):  # noqa: ANN001, ANN202
-    import numpy as np
-    import trimesh
+def _made(name: str):  # noqa: ANN202 - thin walls, from tests/shapes.py
+    sys.path.insert(0, str(ROOT / "tests"))
+    import shapes
 
-    mesh = manifold.to_mesh()
-    return trimesh.Trimesh(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts))
-
-
-def _cup():  # noqa: ANN202 - thin walls: 30 x 30 x 20 mm, walls and floor 1 mm
-    from manifold3d import Manifold
-
-    return _solid(Manifold.cube([30, 30, 20]) - Manifold.cube([28, 28, 20]).translate([1, 1, 1]))
+    return getattr(shapes, name)()
 
 
-def _tube():  # noqa: ANN202 - a pipe 40 mm long, 20 mm across, its wall 1.2 mm (genus 1)
-    from manifold3d import Manifold
-
-    return _solid(Manifold.cylinder(40, 10, 10, 96) - Manifold.cylinder(42, 8.8, 8.8, 96).translate([0, 0, -1]))
-
-
-def _plate():  # noqa: ANN202 - a plate 60 x 40 x 0.8 mm
-    import trimesh
-
-    return trimesh.creation.box((60.0, 40.0, 0.8))
-
-
-GENERATED = {"torus": _torus, "cup": _cup, "tube": _tube, "plate": _plate}
+GENERATED = {"torus": _torus, "cup": lambda: _made("cup"), "pipe": lambda: _made("pipe"), "plate": lambda: _made("plate")}
 
 
 def one(name: str, n: int, seed: int, noise: float) -> dict:

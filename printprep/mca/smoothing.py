@@ -10,7 +10,7 @@ than the neighbours' reach has its other side among them, facing the opposite wa
 |cos|, the normals being unoriented) does not tell apart: where the fit to all neighbours spreads over
 SMOOTH_SPREAD times the fit to the NORMAL_NEIGHBOURS nearest, the point takes the nearer fit (a 60 x 40 x
 0.8 mm plate, 100k points, 0.02% noise: the two sides pulled together to 10.6 sigma from the truth, the
-volume -5.7%, before; 0.38 sigma and -1.7% with it, the rims still rounded; Spot, the cube and a torus
+volume -5.7%, before; 0.38 sigma with it, the rims still rounded; Spot, the cube and a torus
 within 0.01 sigma of where they were; the bunny's points 0.457 -> 0.452 sigma, its mesh 1.35 -> 1.41, a
 figure its truth's open base dominates). Measured
 against the truth on noisy samples of other shapes (benchmarks/smoothing.py): an unweighted fit left
