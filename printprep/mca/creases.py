@@ -10,6 +10,8 @@ fills back, from the boundary in, the carved simplices that lie inside it, where
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from printprep.mca.boundary import boundary_simplices, distinct
@@ -42,29 +44,19 @@ def creases(
     ``make_manifold`` runs after. ``gap``: ``sample_gap(tri)``; ``sides``: ``crease_sides(tri,
     max_roughness)``; if already computed.
     """
-    assert tri.roughness is not None and tri.normals is not None
-    if not np.median(tri.roughness) < max_roughness:
+    heights = _heights(tri, normals, max_roughness)
+    if heights is None:
         return solid, 0
-    vectors, valid = normals
-    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
-    solid = solid.copy()
-    lo = clearance / tri.scale
-    cand = distinct(boundary_simplices(tri, solid)[0])
-    removed = 0
-    while len(cand):
+
+    def outside(cand: np.ndarray) -> np.ndarray:
         cand = cand[solid[cand] & ~tri.flat[cand]]
         near = sample_gap(tri, cand) if gap is None else gap[cand]
         cand = cand[near <= reach]
         q, side = crease_sides(tri, max_roughness, cand) if sides is None else (sides[0][cand], sides[1][cand])
-        outside = valid[q] & (side * turned[q] > lo)
-        go = cand[outside]
-        if len(go) == 0:
-            break
-        solid[go] = False
-        removed += len(go)
-        nxt = tri.neighbors[go].ravel()
-        cand = np.unique(nxt[nxt >= 0])
-    return solid, removed
+        return cand[heights(q, side) > clearance / tri.scale]
+
+    solid = solid.copy()
+    return solid, _rounds(tri, solid, distinct(boundary_simplices(tri, solid)[0]), outside, False)
 
 
 def fill_behind(
@@ -82,26 +74,46 @@ def fill_behind(
     flat slivers of huge circumradius lying in a flat face were filled too, and made small handles: Spot at
     100k points, genus 3 -> 29.) Round by round from the solid's boundary, as ``creases``. Returns (solid,
     simplices filled); ``gap``: ``sample_gap(tri)``; ``sides``: ``crease_sides(tri, max_roughness)``."""
-    assert tri.roughness is not None and tri.normals is not None
-    if not np.median(tri.roughness) < max_roughness:
+    heights = _heights(tri, normals, max_roughness)
+    if heights is None:
         return solid, 0
-    vectors, valid = normals
-    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
-    solid = solid.copy()
-    lo = clearance / tri.scale
     allowed = ~tri.flat & (gap <= reach) & (tri.radius <= max_radius)
+
+    def inside(cand: np.ndarray) -> np.ndarray:
+        cand = cand[~solid[cand] & allowed[cand]]
+        return cand[heights(sides[0][cand], sides[1][cand]) < -clearance / tri.scale]
+
+    solid = solid.copy()
     cand = np.flatnonzero(allowed & ~solid)
     across = tri.neighbors[cand]
-    cand = cand[((across >= 0) & solid[across]).any(axis=1)]  # next to the solid
-    filled = 0
+    return solid, _rounds(tri, solid, cand[((across >= 0) & solid[across]).any(axis=1)], inside, True)
+
+
+def _heights(tri: Triangulation, normals: tuple[np.ndarray, np.ndarray], max_roughness: float) -> Any:
+    """For ``crease_sides``' (vertex, side) pairs, each side along the vertex's outward normal (NaN where the
+    normal is not valid: neither test takes it); None for a cloud whose neighbourhoods are mostly not flat (no tangent planes)."""
+    assert tri.roughness is not None and tri.normals is not None
+    if not np.median(tri.roughness) < max_roughness:
+        return None
+    vectors, valid = normals
+    turned = np.where(np.einsum("ij,ij->i", vectors, tri.normals) < 0, -1.0, 1.0)  # normals -> outward
+
+    def heights(q: np.ndarray, side: np.ndarray) -> np.ndarray:
+        return np.where(valid[q], side * turned[q], np.nan)
+
+    return heights
+
+
+def _rounds(tri: Triangulation, solid: np.ndarray, cand: np.ndarray, take: Any, value: bool) -> int:
+    """Set ``solid`` to ``value`` (in place) at the simplices ``take(cand)`` picks, then at those it picks among
+    their neighbours, round by round until it picks none; how many were set."""
+    changed = 0
     while len(cand):
-        cand = cand[~solid[cand] & allowed[cand]]
-        q, side = sides[0][cand], sides[1][cand]
-        go = cand[valid[q] & (side * turned[q] < -lo)]
+        go = take(cand)
         if len(go) == 0:
             break
-        solid[go] = True
-        filled += len(go)
+        solid[go] = value
+        changed += len(go)
         nxt = tri.neighbors[go].ravel()
         cand = np.unique(nxt[nxt >= 0])
-    return solid, filled
+    return changed
