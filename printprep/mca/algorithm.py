@@ -453,7 +453,8 @@ def _fill_behind(
     next (the 0.8 mm plate, 100k points: 2,944, 306, 80, ... simplices; a part without thin walls: the second
     pass fills none). (mask, simplices filled)."""
     tri, total = an.tri, 0
-    assert an.gap is not None and an.sides is not None
+    if an.gap is None or an.sides is None:  # (the solid rules find them when choosing alpha)
+        an.gap, an.sides = _ahead(tri)
     reach = max(CREASE_REACH * an.spacing, FILL_REACH * alpha)
     for k in range(FILL_PASSES):
         if k:
