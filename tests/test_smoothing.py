@@ -53,8 +53,8 @@ def test_smoothing_keeps_the_edges_of_a_box() -> None:
 
 
 def test_smoothing_keeps_a_thin_wall(monkeypatch) -> None:
-    """A plate 0.8 mm thick: the far side lies within the wide fit's neighbours. Points whose wide fit spreads
-    far more than their nearest neighbours' take the near fit, so the two sides are not pulled together."""
+    """A plate 0.8 mm thick: the far side lies within the wide fit's neighbours. They lie far off the nearest
+    neighbours' quadric and drop out of the fit, so the two sides are not pulled together."""
     import printprep.mca.smoothing as mod
 
     plate = trimesh.creation.box((30.0, 20.0, 0.8))
@@ -67,7 +67,7 @@ def test_smoothing_keeps_a_thin_wall(monkeypatch) -> None:
         return float(np.abs(trimesh.proximity.signed_distance(plate, points[sample])).mean() / sigma)
 
     kept = off(mod.smooth_points(pts)[0])
-    monkeypatch.setattr(mod, "SMOOTH_SPREAD", np.inf)  # every point takes the wide fit
+    monkeypatch.setattr(mod, "SMOOTH_RESIDUAL", np.inf)  # every neighbour counts, whatever its residual
     pulled = off(mod.smooth_points(pts)[0])
     assert kept < 0.8 * off(pts) and pulled > 3 * kept, (kept, pulled, off(pts))
 

@@ -7,12 +7,15 @@ frame of its tangent plane, and a neighbour counts in the fit by how close its n
 (weight exp(-((1 - |cos|) / (1 - cos SMOOTH_ANGLE))^2), the normals first filtered the same way), so
 the faces on the far side of an edge or of an engraved letter's wall do not round it off. A wall thinner
 than the neighbours' reach has its other side among them, facing the opposite way, which the weight (by
-|cos|, the normals being unoriented) does not tell apart: where the fit to all neighbours spreads over
-SMOOTH_SPREAD times the fit to the NORMAL_NEIGHBOURS nearest, the point takes the nearer fit (a 60 x 40 x
-0.8 mm plate, 100k points, 0.02% noise: the two sides pulled together to 10.6 sigma from the truth, the
-volume -5.7%, before; 0.38 sigma with it, the rims still rounded; Spot, the cube and a torus
-within 0.01 sigma of where they were; the bunny's points 0.457 -> 0.452 sigma, its mesh 1.35 -> 1.41, a
-figure its truth's open base dominates). Measured
+|cos|, the normals being unoriented) does not tell apart; but that side lies far off the quadric fitted to
+the NORMAL_NEIGHBOURS nearest points, so each neighbour also counts by its residual from that quadric
+(weight exp(-(residual / (SMOOTH_RESIDUAL x its spread))^2)). A 60 x 40 x 0.8 mm plate, 100k points:
+the two sides pulled together to 10.6 sigma from the truth without either test; with the residual weight
+the meshed plate is 0.277 sigma from the truth at 0.02% noise and 0.241 at 0.05% (its volume -0.04% and
++0.12%), against 0.351 and 0.336 (+0.13%, +0.36%) when each point took the nearest points' fit where the
+wide one spread over twice as far; Spot 0.477 -> 0.450 and 0.285 -> 0.282 sigma, the cube and a torus
+within 0.004 sigma of where they were (the cube's p99 0.082 -> 0.095% at 0.02%, 0.107 -> 0.094% at 0.05%;
+SMOOTH_RESIDUAL 3: the cube 0.369 -> 0.415, the torus 0.231 -> 0.251). Measured
 against the truth on noisy samples of other shapes (benchmarks/smoothing.py): an unweighted fit left
 the 20 mm cube's points at 0.60 sigma from its surface at 100k points; the weighted one at 0.36.
 
@@ -38,7 +41,7 @@ from printprep.mca.tuning import (
     SMOOTH_CLAMP,
     SMOOTH_MIN_POINTS,
     SMOOTH_NEIGHBOURS,
-    SMOOTH_SPREAD,
+    SMOOTH_RESIDUAL,
 )
 
 __all__ = ["smooth_points", "measured_noise", "smoothed"]
@@ -66,20 +69,33 @@ def _weights(normals: np.ndarray, normal: np.ndarray, angle: float) -> tuple[np.
 
 
 def _fit(
-    centre: np.ndarray, around: np.ndarray, normal: np.ndarray, weight: np.ndarray
+    centre: np.ndarray, around: np.ndarray, normal: np.ndarray, weight: np.ndarray, nearest: int | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(height above each point (m, 3), along its normal, of the quadric fitted to its neighbours (m, k, 3),
-    the weighted residual spread)."""
+    the weighted residual spread). ``nearest``: first fit the quadric to the nearest that many neighbours only,
+    then weigh every neighbour by its residual from that one, exp(-(residual / (SMOOTH_RESIDUAL x its spread))^2),
+    and fit again: a wall's other side within reach lies far off the nearest points' quadric and drops out."""
     u, v = _frames(normal)
     q = around - centre[:, None, :]
     x, y, z = (np.einsum("nkj,nj->nk", q, axis) for axis in (u, v, normal))
     basis = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=2)
+    if nearest is not None:
+        coef, spread = _solve(basis[:, :nearest], z[:, :nearest], weight[:, :nearest])
+        residual = z - np.matmul(basis, coef[..., None])[..., 0]
+        with np.errstate(over="ignore"):  # (a point whose nearest fit exactly: its far residuals weigh 0)
+            weight = weight * np.exp(-((residual / (SMOOTH_RESIDUAL * np.maximum(spread, 1e-300)[:, None])) ** 2))
+    coef, spread = _solve(basis, z, weight)
+    return coef[:, 5], spread
+
+
+def _solve(basis: np.ndarray, z: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the weighted least-squares quadric's coefficients, its weighted residual spread)."""
     weighted = basis * weight[..., None]
     gram = np.matmul(weighted.transpose(0, 2, 1), basis) + 1e-12 * np.eye(6)
     coef = np.linalg.solve(gram, np.matmul(weighted.transpose(0, 2, 1), z[..., None]))[..., 0]
     residual = z - np.matmul(basis, coef[..., None])[..., 0]
     dof = np.maximum(weight.sum(axis=1) - 6.0, 1.0)
-    return coef[:, 5], np.sqrt((weight * residual**2).sum(axis=1) / dof)
+    return coef, np.sqrt((weight * residual**2).sum(axis=1) / dof)
 
 
 def smooth_points(
@@ -113,12 +129,7 @@ def smooth_points(
 
     def fit(b: slice) -> None:
         w, _ = _weights(filtered[near[b]], filtered[b], angle)
-        shift[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w)
-        if kn < k:  # where the wide fit spreads far more than the nearest points' (a sheet's other side within reach), the nearest
-            small, small_spread = _fit(p[b], p[near[b, :kn]], filtered[b], w[:, :kn])
-            wide = spread[b] > SMOOTH_SPREAD * small_spread
-            shift[b] = np.where(wide, small, shift[b])
-            spread[b] = np.where(wide, small_spread, spread[b])
+        shift[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w, nearest=kn if kn < k else None)
 
     blocks = [slice(i, i + CHUNK) for i in range(0, n, CHUNK)]
     with ThreadPoolExecutor(2) as pool:

@@ -8,7 +8,7 @@ MCA's constants were chosen"; a change here is measured there again, on shapes i
 from __future__ import annotations
 
 __all__ = [
-    "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_SPREAD", "NOISY",
+    "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_RESIDUAL", "NOISY",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "POCKET_ROUGHNESS", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS", "FILL_REACH", "FILL_PASSES",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS", "SEAL_SIDE", "SEAL_SEED_PULL",
@@ -30,7 +30,7 @@ NORMAL_NEIGHBOURS = 16  # points in each tangent plane; cube 20k, 6 seeds, point
 # 0.41-0.45, 32 0.38-0.40, 48 0.39-0.45 (the truth's own facets: a clean 100k Spot smoothed reads 0.24 sigma)
 SMOOTH_NEIGHBOURS = 48
 SMOOTH_ANGLE = 20.0  # degrees: the cube 100k, 0.02%: 180 (no weights) 0.60 sigma, 30 0.47, 20 0.45; Spot and torus unchanged
-SMOOTH_SPREAD = 2.0  # a point whose fit to SMOOTH_NEIGHBOURS spreads over this many times its fit to NORMAL_NEIGHBOURS takes the latter
+SMOOTH_RESIDUAL = 6.0  # a neighbour counts by its residual from the nearest points' quadric, in this many times their spread (3: the cube and torus 0.02-0.05 sigma worse)
 SMOOTH_CLAMP = 3.0  # no point moves more than this many times the measured noise (b9's range-scan edges: 5.2 mm unclamped, noise 0.1 mm)
 SMOOTH_MIN_POINTS = 20_000  # ``run`` smooths only clouds this dense: 16 points of the 397-point PCL bunny and the 1,435-point oni read
 # 0.18-0.20 spacings of "noise" (their curvature), clean Spot 100k 0.022
