@@ -10,7 +10,7 @@ fills back, from the boundary in, the carved simplices that lie inside it, where
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -89,7 +89,10 @@ def fill_behind(
     return solid, _rounds(tri, solid, cand[((across >= 0) & solid[across]).any(axis=1)], inside, True)
 
 
-def _heights(tri: Triangulation, normals: tuple[np.ndarray, np.ndarray], max_roughness: float) -> Any:
+Heights = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _heights(tri: Triangulation, normals: tuple[np.ndarray, np.ndarray], max_roughness: float) -> Heights | None:
     """For ``crease_sides``' (vertex, side) pairs, each side along the vertex's outward normal (NaN where the
     normal is not valid: neither test takes it); None for a cloud whose neighbourhoods are mostly not flat (no tangent planes)."""
     assert tri.roughness is not None and tri.normals is not None
@@ -104,7 +107,7 @@ def _heights(tri: Triangulation, normals: tuple[np.ndarray, np.ndarray], max_rou
     return heights
 
 
-def _rounds(tri: Triangulation, solid: np.ndarray, cand: np.ndarray, take: Any, value: bool) -> int:
+def _rounds(tri: Triangulation, solid: np.ndarray, cand: np.ndarray, take: Callable[[np.ndarray], np.ndarray], value: bool) -> int:
     """Set ``solid`` to ``value`` (in place) at the simplices ``take(cand)`` picks, then at those it picks among
     their neighbours, round by round until it picks none; how many were set."""
     changed = 0
