@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pymeshlab
     import trimesh
 
-__all__ = ["Mesh", "drop_unreferenced", "membrane_faces", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
+__all__ = ["Mesh", "drop_unreferenced", "face_keys", "membrane_faces", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
 
 
 @dataclass
@@ -136,6 +136,13 @@ def drop_unreferenced(mesh: Mesh) -> Mesh:
     used[mesh.faces.ravel()] = True
     renumbered = np.cumsum(used) - 1  # (a pass over the faces: np.unique's sort took 0.3 s for 1.6M faces)
     return Mesh(mesh.vertices[used], renumbered[mesh.faces], mesh.name, list(mesh.warnings))
+
+
+def face_keys(mesh: Mesh) -> np.ndarray:
+    """(faces,) one opaque key per face: its three vertex positions, in any order (a face of another mesh with
+    the same corners has the same key, whatever its vertex indices or turn)."""
+    corners = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]  # (n, 3)
+    return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

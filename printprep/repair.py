@@ -32,7 +32,7 @@ import numpy as np
 
 from printprep import backend
 from printprep.errors import BackendError, InputError, NotPrintable
-from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
+from printprep.mesh import Mesh, drop_unreferenced, face_areas, face_keys, membrane_faces
 from printprep.settle import APART, settle
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
@@ -265,7 +265,7 @@ def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say
     out, changes = found
     new_val = changes.pop(CHECKED, None) or validate(out)
     action = (f"rebuilt from a soup: its open pieces cross ({changes['crossing_pairs']:,} crossing face pairs), so the solid is the "
-              f"region the faces wind around ({changes['openings_closed']:,} openings closed, {changes['faces_split']:,} faces split, "
+              f"region the faces wind around ({_openings_note(changes)}, {changes['faces_split']:,} faces split, "
               f"{changes['faces_removed_inner']:,} pieces inside removed){_settled_note(changes)}")
     steps.append(RepairStep("soup", action, _summary(mesh, val), _summary(out, new_val), changes))
     return out, new_val
@@ -286,11 +286,22 @@ def _refuse_soup(mesh: Mesh) -> None:
 def _winding_of(mesh: Mesh, *, openings_count: bool, early: _Early | None = None) -> tuple[Mesh, dict[str, Any]] | None:
     """The winding solid of ``mesh`` with its counts (and the volumes before and after), or None when CGAL
     refuses the faces, when there is nothing the arrangement resolves (no crossing pair; with
-    ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant."""
+    ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant.
+
+    Openings are capped on their rims (no vertex off the input); where that solid does not settle printable
+    and the fans' does, the fans' is taken (their centres lie off the input, but the part prints)."""
+    first = _winding_try(mesh, openings_count=openings_count, early=early, fill=True)
+    if first is None or CHECKED in first[1] or first[1]["openings_closed"] == 0:
+        return first
+    fanned = _winding_try(mesh, openings_count=openings_count, early=None, fill=False)
+    return fanned if fanned is not None and CHECKED in fanned[1] else first
+
+
+def _winding_try(mesh: Mesh, *, openings_count: bool, early: _Early | None, fill: bool) -> tuple[Mesh, dict[str, Any]] | None:
     from printprep.winding import winding_solid
 
     try:
-        out, changes = winding_solid(mesh, arranged=early.of(mesh) if early is not None else None)
+        out, changes = winding_solid(mesh, arranged=early.of(mesh) if early is not None else None, fill=fill)
     except BackendError:  # CGAL refuses faces that rounding left degenerate: the later steps (and --wrap) remain
         return None
     if changes["crossing_pairs"] == 0 and (not openings_count or changes["openings_closed"] == 0):
@@ -309,6 +320,13 @@ def _winding(mesh: Mesh, val: Validation, *, early: _Early | None = None, **_: A
     action = (f"resolved {changes['crossing_pairs']:,} crossing face pairs: kept the region the surface winds around "
               f"({changes['faces_split']:,} faces split, {changes['faces_removed_inner']:,} pieces inside removed){_settled_note(changes)}")
     return "winding", action, out, changes
+
+
+def _openings_note(changes: dict[str, Any]) -> str:
+    n, fanned = changes["openings_closed"], changes["openings_fanned"]
+    if fanned == 0:
+        return f"{n:,} openings capped on their rims"
+    return f"{n:,} openings capped, {fanned:,} of them by fans to their centres (off the input)"
 
 
 def _settled_note(changes: dict[str, Any]) -> str:
@@ -354,12 +372,7 @@ def _refill(mesh: Mesh, val: Validation, *, max_hole_edges: int, **_: Any) -> tu
 
 def _shared_faces(a: Mesh, b: Mesh) -> int:
     """Faces of ``b`` that are faces of ``a``: the same three vertex positions."""
-
-    def keys(m: Mesh) -> np.ndarray:
-        corners = np.ascontiguousarray(m.vertices[m.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]  # (n, 3)
-        return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
-
-    return int(len(np.intersect1d(keys(a), keys(b))))
+    return int(len(np.intersect1d(face_keys(a), face_keys(b))))
 
 
 def _clean(mesh: Mesh, val: Validation, *, merge_tolerance: float, **_: Any) -> tuple[str, str, Mesh, dict[str, Any]] | None:

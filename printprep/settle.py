@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from printprep import backend
-from printprep.mesh import Mesh, drop_unreferenced, face_areas, membrane_faces
+from printprep.mesh import Mesh, drop_unreferenced, face_areas, face_keys, membrane_faces
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, validate
 
 __all__ = ["settle", "SLIVER", "APART", "SETTLE_RINGS"]
@@ -62,6 +62,9 @@ def settle(solid: Mesh, source: Mesh) -> tuple[Mesh, dict[str, Any], Validation]
     if many.any() or _pinched(base.faces, len(base.vertices)).any():
         steps: list[tuple[str, dict[str, Any]]] = [(f["repair_nm_edges"], {"method": "Split Vertices"}), (f["repair_nm_vertices"], {"vertdispratio": 0.0})]
         split = drop_unreferenced(backend.pymeshlab_repair(base, steps * 2, "splitting where the solid touches itself"))
+        left = edge_topology(split.faces, len(split.vertices))["counts"] > 2
+        if left.any() and (mine := _split_touching(split)) is not None:
+            split = mine
     trouble = _trouble(solid, source, membranes, split)[cKDTree(solid.vertices).query(split.vertices)[1]]
     counts = {"membrane_faces_removed": int(membranes.sum()), "vertices_split": int(len(split.vertices) - len(base.vertices)),
               "trouble_vertices": int(trouble.sum())}
@@ -122,6 +125,7 @@ def _trouble(solid: Mesh, source: Mesh, membranes: np.ndarray, split: Mesh) -> n
     an edge of more than two faces or in a membrane, and those the split copied."""
     fresh = cKDTree(source.vertices).query(solid.vertices)[0] > 0
     bad = membranes | (face_areas(solid.vertices, solid.faces) <= DEGENERATE_AREA * solid.diagonal**2) | fresh[solid.faces].any(axis=1)
+    bad |= ~np.isin(face_keys(solid), face_keys(source))  # the fills across openings, on the source's vertices
     topo = edge_topology(solid.faces, len(solid.vertices))
     bad |= (topo["counts"][topo["face_of_halfedge_edge"]] > 2).reshape(-1, 3).any(axis=1)
     mark = np.zeros(len(solid.vertices), dtype=bool)
@@ -133,23 +137,71 @@ def _trouble(solid: Mesh, source: Mesh, membranes: np.ndarray, split: Mesh) -> n
     return mark
 
 
-def _pinched(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(vertices,) bool: vertices whose faces form more than one fan (joined through the edges at the vertex)."""
-    corner_vertex = faces.ravel()
-    n = len(corner_vertex)
-    # corners of one face at one vertex join the corners across each of the two edges at that vertex
-    heads, tails = corner_vertex, np.roll(faces, -1, axis=1).ravel()
+def _edge_pairs(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): the half-edges (corner k runs k -> k + 1) next to each other on one edge, in order of the edge."""
+    heads, tails = faces.ravel(), np.roll(faces, -1, axis=1).ravel()
     key_edge = np.minimum(heads, tails).astype(np.int64) * n_vertices + np.maximum(heads, tails)
     order = np.argsort(key_edge, kind="stable")
     same = key_edge[order][1:] == key_edge[order][:-1]
-    a, b = order[:-1][same], order[1:][same]  # half-edges on one edge (corner k runs k -> k + 1)
+    return order[:-1][same], order[1:][same]
+
+
+def _fans(faces: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(corners,) a label per corner: the corners of one vertex joined across the edges at it, over the
+    pairs of half-edges ``a``, ``b`` on one edge (their faces count as neighbours)."""
+    corner_vertex = faces.ravel()
+    n = len(corner_vertex)
     na, nb = (a // 3) * 3 + (a % 3 + 1) % 3, (b // 3) * 3 + (b % 3 + 1) % 3  # the corners at the half-edges' heads
     # each end of the edge joins the two faces' corners there, whichever way the faces run it
     pairs = np.vstack([np.stack(p, axis=1) for p in ((a, nb), (na, b), (a, b), (na, nb))])
     pairs = pairs[corner_vertex[pairs[:, 0]] == corner_vertex[pairs[:, 1]]]
-    _, fan = connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)), directed=False)
-    fans = np.unique(corner_vertex.astype(np.int64) * n + fan)  # one key per (vertex, fan)
+    return connected_components(coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)), directed=False)[1]
+
+
+def _pinched(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(vertices,) bool: vertices whose faces form more than one fan (joined through the edges at the vertex)."""
+    n = faces.size
+    fans = np.unique(faces.ravel().astype(np.int64) * n + _fans(faces, *_edge_pairs(faces, n_vertices)))  # one key per (vertex, fan)
     return np.bincount(fans // n, minlength=n_vertices) > 1
+
+
+def _split_touching(mesh: Mesh) -> Mesh | None:
+    """``mesh`` (outward, as the winding solid is) split where it touches itself, or None where the faces round
+    an edge do not alternate inside and outside. Round an edge of more than two faces, the faces are taken
+    in order of their angle about it, and each is paired with the next where the wedge between them is
+    inside: the two sides of one solid stay joined there, each solid gets an edge of its own; then each vertex
+    gets a copy for each fan of its faces (no vertex moves). PyMeshLab's splitting leaves some such edges."""
+    v, f = mesh.vertices, mesh.faces
+    heads, tails = f.ravel(), np.roll(f, -1, axis=1).ravel()
+    a, b = _edge_pairs(f, len(v))
+    key = np.minimum(heads, tails).astype(np.int64) * len(v) + np.maximum(heads, tails)
+    count = np.bincount(np.unique(key, return_inverse=True)[1].ravel())[np.unique(key, return_inverse=True)[1].ravel()]
+    simple = (count[a] == 2) & (count[b] == 2)
+    pa, pb = [a[simple]], [b[simple]]
+    normal = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    for edge in np.unique(key[count > 2]).tolist():
+        half = np.nonzero(key == edge)[0]
+        if len(half) % 2:
+            return None
+        u, w = v[heads[half[0]]], v[tails[half[0]]]
+        axis = (w - u) / np.linalg.norm(w - u)
+        third = v[f[half // 3, (half % 3 + 2) % 3]] - u
+        radial = third - np.outer(third @ axis, axis)
+        e1 = radial[0] / np.linalg.norm(radial[0])
+        angle = np.arctan2(radial @ np.cross(axis, e1), radial @ e1)
+        inside_after = (normal[half // 3] * np.cross(axis, radial)).sum(axis=1) < 0  # the wedge turning on from the face
+        order = np.argsort(angle)
+        ring = half[order]
+        starts = inside_after[order]
+        if not (starts[::2].all() and not starts[1::2].any()) and not (starts[1::2].all() and not starts[::2].any()):
+            return None
+        first = 0 if starts[0] else 1
+        pa.append(ring[first::2])
+        pb.append(np.roll(ring, -1)[first::2])
+    fan = _fans(f, np.concatenate(pa), np.concatenate(pb))
+    corner = f.ravel().astype(np.int64)
+    keys, inverse = np.unique(corner * f.size + fan, return_inverse=True)
+    return Mesh(v[keys // f.size], inverse.reshape(-1, 3), mesh.name, list(mesh.warnings))
 
 
 def _collapse_slivers(mesh: Mesh, movable: np.ndarray, min_area: float, min_edge: float) -> tuple[Mesh, int]:

@@ -105,7 +105,8 @@ def test_repair_wrap_closes_a_self_intersecting_part(runner, tmp_path, monkeypat
     refilled = invoke(runner, "repair", src, "-o", tmp_path / "r.stl", "--json")  # the refill step re-triangulates the folds
     assert refilled.exit_code == 0 and "refill" in [s["name"] for s in json.loads(refilled.stdout)["steps"]]
 
-    monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)  # without it, only the wrap makes the zipper printable
+    monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)  # without it and the soup's rebuild, only the wrap makes the zipper printable
+    monkeypatch.setattr(rp, "_rebuild_from_soup", lambda *a, **k: None)
     plain = invoke(runner, "repair", src, "-o", tmp_path / "a.stl")
     assert plain.exit_code == 3 and "--wrap" in plain.stderr
     wrapped = invoke(runner, "repair", src, "-o", tmp_path / "b.stl", "--wrap", "--json")

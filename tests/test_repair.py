@@ -65,12 +65,13 @@ def test_clean_controls_unchanged(name: str) -> None:
 
 
 def test_wrap_repairs_a_self_intersecting_shell(monkeypatch) -> None:
-    """The zipper bunny filled with new vertices and without the refill step: folds PyMeshLab counts as
-    crossings, none the exact arrangement finds, so only the wrap makes it printable. (With the refill, the ladder repairs it
+    """The zipper bunny filled with new vertices, without the refill step or the rebuild from a soup: folds
+    PyMeshLab counts as crossings, none the exact arrangement finds, so only the wrap makes it printable. (With the refill, the ladder repairs it
     without the wrap: test_winding.)"""
     import printprep.repair as rp
 
     monkeypatch.setattr(rp, "_refill", lambda *a, **k: None)
+    monkeypatch.setattr(rp, "_rebuild_from_soup", lambda *a, **k: None)  # the soup's solid, capped on the rims, is printable too
     monkeypatch.setattr(rp, "HOLE_VARIANTS", REFINED_FILL)  # the refined fill, whose folds the refill step re-triangulates
     mesh, _ = read_mesh(MESHES / "trimesh_bunny_zipper_res2.ply")
     _, plain = repair(mesh)

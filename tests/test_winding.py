@@ -84,17 +84,52 @@ def test_faces_away_from_the_crossings_keep_their_vertices(crossing) -> None:
 
 
 def test_an_open_box_is_closed_across_its_opening() -> None:
-    """A box without its lid: the winding number inside is about 5/6, so the fan across the
-    opening is kept and the solid is the whole box."""
+    """A box without its lid: the winding number inside is about 5/6, so the cap across the
+    opening (two faces on its four rim vertices; a fan would add a centre and four faces) is kept
+    and the solid is the whole box."""
     box = trimesh.creation.box(extents=(20, 10, 6))
     top = box.face_normals[:, 2] > 0.5
     open_box = Mesh(box.vertices, box.faces[~top])
     closed, openings = close_openings(open_box)
-    assert openings == 1 and len(closed.faces) == len(open_box.faces) + 4
+    assert openings == 1 and len(closed.faces) == len(open_box.faces) + 2 and len(closed.vertices) == len(open_box.vertices)
+    fanned, _ = close_openings(open_box, fill=False)
+    assert len(fanned.faces) == len(open_box.faces) + 4 and len(fanned.vertices) == len(open_box.vertices) + 1
     solid, info = winding_solid(open_box)
-    assert info["openings_closed"] == 1 and info["fan_faces_kept"] == 4
+    assert info["openings_closed"] == 1 and info["openings_fanned"] == 0 and info["cap_faces_kept"] == 2
     check = validate(solid)
     assert check.count("boundary_edges") == 0 and solid.volume == pytest.approx(1200.0, rel=1e-9)
+
+
+def test_an_opening_is_capped_by_its_least_area_triangulation() -> None:
+    """A twisted quadrilateral has two triangulations of different area: the smaller is taken; a flat
+    hexagon's cap has the hexagon's area, in four faces on its six vertices."""
+    from printprep.winding import _least_area_fill
+
+    quad = np.array([[0, 0, 0], [4, 0, 0], [4, 1, 1], [0, 1, 0]], float)
+
+    def area(v: np.ndarray, f: np.ndarray) -> float:
+        return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+
+    splits = [np.array([[0, 1, 2], [0, 2, 3]]), np.array([[1, 2, 3], [1, 3, 0]])]
+    cap = _least_area_fill(quad, [0, 1, 2, 3])
+    assert cap is not None and area(quad, cap) == pytest.approx(min(area(quad, s) for s in splits))
+    assert area(quad, splits[0]) != pytest.approx(area(quad, splits[1]))
+    t = np.linspace(0, 2 * np.pi, 6, endpoint=False)
+    hexagon = np.stack([np.cos(t), np.sin(t), np.zeros(6)], axis=1)
+    cap = _least_area_fill(hexagon, list(range(6)))
+    assert cap is not None and len(cap) == 4 and set(cap.ravel()) == set(range(6))
+    assert area(hexagon, cap) == pytest.approx(1.5 * np.sqrt(3))
+
+
+def test_a_rim_that_touches_itself_is_capped_as_two_cycles_and_an_open_one_by_its_chord() -> None:
+    from printprep.winding import _cycles
+
+    bowtie = _cycles(np.array([0, 1, 2, 0, 3, 4]), np.array([1, 2, 0, 3, 4, 0]))
+    assert bowtie is not None and sorted(sorted(c) for c in bowtie) == [[0, 1, 2], [0, 3, 4]]
+    chain = _cycles(np.array([0, 1, 2]), np.array([1, 2, 3]))
+    assert chain is not None and len(chain) == 1 and sorted(chain[0]) == [0, 1, 2, 3]
+    assert _cycles(np.array([0]), np.array([1])) is None  # one edge: nothing to span
+    assert _cycles(np.array([0, 0, 0]), np.array([1, 2, 3])) is None  # four ends
 
 
 def test_two_interpenetrating_boxes_in_one_shell_become_their_union() -> None:
@@ -132,6 +167,7 @@ def test_folds_a_hole_fill_left_are_retriangulated_from_the_same_vertices(monkey
     monkeypatch.setattr(rp, "HOLE_VARIANTS", REFINED_FILL)
     with monkeypatch.context() as m:
         m.setattr(rp, "_refill", lambda *a, **k: None)
+        m.setattr(rp, "_rebuild_from_soup", lambda *a, **k: None)  # the other way out, when the ladder fails
         before, rep = repair(mesh)
     assert not rep.after.printable and [c.name for c in rep.after.failed] == ["self_intersections"]
     assert backend.exact_crossings(before) == 0
@@ -177,8 +213,9 @@ def test_the_refill_leaves_a_real_crossing_to_the_winding_step() -> None:
 def test_open_pieces_that_cross_are_rebuilt_from_a_soup() -> None:
     """The VW beetle: open (296 boundary edges), 47 non-manifold edges, 78 crossing face pairs between its
     pieces. The ladder alone mangles it (hole fills across crossing pieces); rebuilt from the faces as a soup
-    (the region they wind around, openings closed by fans) and then repaired, it is printable without the
-    wrap, its volume that of the winding solid, and the report says it was rebuilt."""
+    (the region they wind around, openings capped on their rims) and then repaired, it is printable without
+    the wrap, its volume that of the winding solid, every vertex on the input surface (within 0.05% of the
+    diagonal; a fan's centre lay 16% off it across the open side), and the report says it was rebuilt."""
     mesh, _ = read_mesh(MESHES / "c3d_beetle.obj")
     solid, info = winding_solid(mesh)
     fixed, rep = repair(mesh)
@@ -188,21 +225,22 @@ def test_open_pieces_that_cross_are_rebuilt_from_a_soup() -> None:
     assert fixed.volume == pytest.approx(solid.volume, rel=0.005)
     t = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
     _, d, _ = trimesh.proximity.closest_point(t, fixed.vertices)
-    on_surface = d <= 0.0005 * mesh.diagonal
-    assert on_surface.sum() >= len(d) - info["openings_closed"]  # all but the centres of the fans that close the openings
+    assert info["openings_fanned"] < info["openings_closed"] and first.changes["openings_fanned"] == info["openings_fanned"]
+    assert "capped" in first.action
+    assert (d <= 0.0005 * mesh.diagonal).all()
 
 
 def test_open_bodies_that_cross_and_touch_are_rebuilt_and_settled() -> None:
     """assimp's Wuson: 51 open bodies that cross (409 faces flagged). Its winding solid is exact but, rounded
     to doubles, touches itself along 18 edges and holds faces of nanometre edges that PyMeshLab reads as
     crossing; settled (split there, slivers collapsed, the copies moved 1e-6 of the diagonal apart) it is
-    printable without the wrap, with the winding solid's volume, every vertex but the openings' fan centres
-    on the input surface."""
+    printable without the wrap, with the winding solid's volume (of the caps the step says it used), every
+    vertex but the openings' fan centres on the input surface."""
     mesh, _ = read_mesh(MESHES / "assimp_Wuson.stl")
-    solid, info = winding_solid(mesh)
     fixed, rep = repair(mesh)
     assert rep.after.printable, [c.detail for c in rep.after.failed]
     assert [s.name for s in rep.steps][0] == "soup" and "wrap" not in [s.name for s in rep.steps]
+    solid, info = winding_solid(mesh, fill=rep.steps[0].changes["caps_on_rims"])
     settled = rep.steps[0].changes["settled"]
     assert settled["vertices_split"] > 0 and settled["vertices_moved_apart"] > 0
     assert fixed.volume == pytest.approx(solid.volume, rel=0.005)
@@ -331,3 +369,44 @@ def test_the_arrangement_started_beside_validation_changes_nothing(crossing, mon
     out, rep = repair(cube)
     assert not rep.steps and out is cube
     assert not multiprocessing.active_children()
+
+
+def test_a_cell_thinner_than_the_probes_offset_takes_the_label_of_the_cells_around_it() -> None:
+    """Two nested boxes bound a shell cell between them. Labelled solid with outside cells on both sides, a
+    shell thinner than the probes' offset (they read the cells beyond it) becomes outside; a thick shell keeps
+    its label."""
+    from printprep.winding import OFFSET, _thin_cells_follow
+
+    def nested(gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        outer, inner = trimesh.creation.box(extents=(1, 1, 1)), trimesh.creation.box(extents=(1 - 2 * gap,) * 3)
+        vv = np.vstack([outer.vertices, inner.vertices])
+        ff = np.vstack([outer.faces, inner.faces + len(outer.vertices)])
+        # each face's positive side (its normal, outward) and negative side: 0 outside, 1 the shell, 2 within
+        cells = np.vstack([np.tile([0, 1], (len(outer.faces), 1)), np.tile([1, 2], (len(inner.faces), 1))])
+        return vv, ff, cells
+
+    labels = np.array([False, True, False])
+    diagonal = np.sqrt(3.0)
+    thin = _thin_cells_follow(labels, *nested(1e-3 * OFFSET), 3, OFFSET * diagonal)
+    thick = _thin_cells_follow(labels, *nested(0.1), 3, OFFSET * diagonal)
+    assert thin.tolist() == [False, False, False] and thick.tolist() == [False, True, False]
+
+
+def test_two_solids_on_one_edge_are_split_there_by_the_angle_of_their_faces() -> None:
+    """Two cubes sharing one edge (four faces on it, two of each cube): each cube gets an edge of its own, the
+    faces round it paired by angle (each with the next across its own inside); no vertex moves."""
+    from printprep.settle import _split_touching
+    from printprep.validate import edge_topology
+
+    a = trimesh.creation.box(extents=(1, 1, 1))
+    b = trimesh.creation.box(extents=(1, 1, 1))
+    b.apply_translation((1, 1, 0))
+    corners, index = np.unique(np.vstack([a.vertices, b.vertices]), axis=0, return_inverse=True)
+    both = Mesh(corners, index.ravel()[np.vstack([a.faces, b.faces + len(a.vertices)])])
+    assert (edge_topology(both.faces, len(both.vertices))["counts"] > 2).sum() == 1
+    split = _split_touching(both)
+    assert split is not None and len(split.vertices) == len(both.vertices) + 2
+    assert (edge_topology(split.faces, len(split.vertices))["counts"] == 2).all()
+    assert np.array_equal(np.unique(split.vertices, axis=0), corners)
+    assert split.to_manifold()[1] == "NoError" and len(split.to_manifold()[0].decompose()) == 2
+    assert split.volume == pytest.approx(2.0)
