@@ -47,6 +47,7 @@ KEEP_AREA = 0.25  # ... and keep this share of its area, or it is not the part t
 REFILL_RINGS = (0, 1, 2, 3)  # rings of neighbours re-triangulated with the faces PyMeshLab flags, fewest first
 REFILL_MAX_VOLUME = 0.005  # relative volume change a refill may make
 StepResult = tuple[str, str, Mesh, dict[str, Any]]
+PULL = 4e-4  # x diagonal: how far off the input a vertex a fan across an opening added may stay (the README's fidelity: 0.05%)
 CHECKED = "_validation"  # a step's changes may carry the validation of its result under this key (taken out, not reported)
 
 
@@ -175,6 +176,10 @@ def repair(
                     current, val, steps = alt, alt_val, soup_steps
     finally:
         early.cancel()
+    if val.printable and any(step.changes.get("openings_fanned", 0) > 0 for step in steps):
+        if (pulled := _pull_in(mesh, current, val)) is not None:
+            steps.append(pulled[2])
+            current, val = pulled[0], pulled[1]
 
     def record(name: str, action: str, new: Mesh, changes: dict[str, Any]) -> None:
         nonlocal current, val
@@ -255,6 +260,38 @@ class _Early:
         if self.pending is not None:
             self.pending.cancel()
             self.pending = None
+
+
+def _pull_in(source: Mesh, mesh: Mesh, val: Validation) -> tuple[Mesh, Validation, RepairStep] | None:
+    """``mesh`` with each vertex the repair added farther than PULL x the diagonal from the ``source`` surface (the
+    centre of a fan across an opening, where its rim could not be capped on its own vertices) moved toward its
+    nearest point of the source until PULL away: the cap flattens toward the rim by a hair, no vertex the repair
+    invented stands off the part. Only when the result still validates as printable; else None."""
+    from trimesh.proximity import closest_point
+
+    def keys(v: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(v, dtype=np.float64).view(np.dtype((np.void, 24)))[:, 0]
+
+    added = np.flatnonzero(~np.isin(keys(mesh.vertices), keys(source.vertices)))
+    if not len(added):
+        return None
+    nearest, distance, _ = closest_point(source.to_trimesh(), mesh.vertices[added])
+    reach = PULL * source.diagonal
+    far = distance > reach
+    if not far.any():
+        return None
+    moved = mesh.vertices.copy()
+    share = 1.0 - reach / distance[far]
+    moved[added[far]] += share[:, None] * (nearest[far] - moved[added[far]])
+    out = Mesh(moved, mesh.faces, mesh.name, list(mesh.warnings))
+    check = validate(out)
+    if not check.printable:
+        return None
+    changes = {"vertices_pulled": int(far.sum()), "farthest_before_mm": float(distance.max()), "reach_mm": reach,
+               "volume_before_mm3": float(mesh.volume), "volume_after_mm3": float(out.volume)}
+    action = (f"pulled {int(far.sum()):,} vertices the fans across openings added (up to {distance.max():.3g} mm off the input) "
+              f"to {reach:.3g} mm of it ({PULL:g} of the diagonal)")
+    return out, check, RepairStep("pull", action, _summary(mesh, val), _summary(out, check), changes)
 
 
 def _rebuild_from_soup(mesh: Mesh, val: Validation, steps: list[RepairStep], say: Any, early: _Early | None = None) -> tuple[Mesh, Validation] | None:

@@ -235,7 +235,7 @@ def test_open_bodies_that_cross_and_touch_are_rebuilt_and_settled() -> None:
     to doubles, touches itself along 18 edges and holds faces of nanometre edges that PyMeshLab reads as
     crossing; settled (split there, slivers collapsed, the copies moved 1e-6 of the diagonal apart) it is
     printable without the wrap, with the winding solid's volume (of the caps the step says it used), every
-    vertex but the openings' fan centres on the input surface."""
+    vertex within 0.05% of the diagonal of the input surface (fans' centres pulled in)."""
     mesh, _ = read_mesh(MESHES / "assimp_Wuson.stl")
     fixed, rep = repair(mesh)
     assert rep.after.printable, [c.detail for c in rep.after.failed]
@@ -245,7 +245,11 @@ def test_open_bodies_that_cross_and_touch_are_rebuilt_and_settled() -> None:
     assert settled["vertices_split"] > 0 and settled["vertices_moved_apart"] > 0
     assert fixed.volume == pytest.approx(solid.volume, rel=0.005)
     _, d, _ = trimesh.proximity.closest_point(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), fixed.vertices)
-    assert (d <= 0.0005 * mesh.diagonal).sum() >= len(d) - info["openings_closed"]
+    if not info["caps_on_rims"]:  # the fans' centres, pulled in to within PULL of the diagonal of the input
+        pulled = [s for s in rep.steps if s.name == "pull"]
+        assert len(pulled) == 1 and pulled[0].changes["vertices_pulled"] > 0
+        assert abs(pulled[0].changes["volume_after_mm3"] / pulled[0].changes["volume_before_mm3"] - 1) < 1e-4
+    assert (d <= 0.0005 * mesh.diagonal).all()
 
 
 @pytest.mark.parametrize(("offset", "split", "moved"), [((1, 1, 0), 2, 4), ((1, 1, 1), 1, 2)], ids=["edge", "corner"])
@@ -410,3 +414,24 @@ def test_two_solids_on_one_edge_are_split_there_by_the_angle_of_their_faces() ->
     assert np.array_equal(np.unique(split.vertices, axis=0), corners)
     assert split.to_manifold()[1] == "NoError" and len(split.to_manifold()[0].decompose()) == 2
     assert split.volume == pytest.approx(2.0)
+
+
+def test_a_fans_centre_is_pulled_to_the_input_where_the_part_still_validates() -> None:
+    """A box without its lid, capped by a fan: the fan's centre lies 5 mm off the input (half the box's
+    width from its rim). Pulled toward its nearest point of the input to PULL x the diagonal, the cap stays
+    flat: the same volume, printable, every vertex within PULL of the input."""
+    import printprep.repair as rp
+
+    box = trimesh.creation.box(extents=(20, 10, 6))
+    open_box = Mesh(box.vertices, box.faces[box.face_normals[:, 2] < 0.5])
+    fanned, _ = close_openings(open_box, fill=False)
+    check = validate(fanned)
+    assert check.printable
+    pulled = rp._pull_in(open_box, fanned, check)
+    assert pulled is not None
+    out, after, step = pulled
+    assert after.printable and step.name == "pull" and step.changes["vertices_pulled"] == 1
+    assert step.changes["farthest_before_mm"] == pytest.approx(5.0)
+    assert out.volume == pytest.approx(1200.0, rel=1e-9)
+    _, d, _ = trimesh.proximity.closest_point(trimesh.Trimesh(open_box.vertices, open_box.faces, process=False), out.vertices)
+    assert d.max() <= rp.PULL * open_box.diagonal * (1 + 1e-9)
