@@ -363,7 +363,7 @@ def _openings_note(changes: dict[str, Any]) -> str:
     n, fanned = changes["openings_closed"], changes["openings_fanned"]
     if fanned == 0:
         return f"{n:,} openings capped on their rims"
-    return f"{n:,} openings capped, {fanned:,} of them by fans to their centres (off the input)"
+    return f"{n:,} openings capped, {fanned:,} of them by fans to their centres"
 
 
 def _settled_note(changes: dict[str, Any]) -> str:
