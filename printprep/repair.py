@@ -326,7 +326,7 @@ def _winding_of(mesh: Mesh, *, openings_count: bool, early: _Early | None = None
     ``openings_count`` no opening either), or when the solid spans little of the part: not the solid meant.
 
     Openings are capped on their rims (no vertex off the input); where that solid does not settle printable
-    and the fans' does, the fans' is taken (their centres lie off the input, but the part prints)."""
+    and the fans' does, the fans' is taken (their centres lie off the input: ``_pull_in`` brings them near it)."""
     first = _winding_try(mesh, openings_count=openings_count, early=early, fill=True)
     if first is None or CHECKED in first[1] or first[1]["openings_closed"] == 0:
         return first

@@ -175,7 +175,8 @@ def _split_touching(mesh: Mesh) -> Mesh | None:
     heads, tails = f.ravel(), np.roll(f, -1, axis=1).ravel()
     a, b = _edge_pairs(f, len(v))
     key = np.minimum(heads, tails).astype(np.int64) * len(v) + np.maximum(heads, tails)
-    count = np.bincount(np.unique(key, return_inverse=True)[1].ravel())[np.unique(key, return_inverse=True)[1].ravel()]
+    edge_of = np.unique(key, return_inverse=True)[1].ravel()
+    count = np.bincount(edge_of)[edge_of]  # faces on each half-edge's edge
     simple = (count[a] == 2) & (count[b] == 2)
     pa, pb = [a[simple]], [b[simple]]
     normal = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
