@@ -63,9 +63,11 @@ def close_openings(mesh: Mesh, *, fill: bool = True) -> tuple[Mesh, int]:
     used, comp = np.unique(label[a], return_inverse=True)
     filled: list[np.ndarray] = []
     fanned = np.zeros(len(used), dtype=bool)
+    order = np.argsort(comp, kind="stable")
+    bounds = np.searchsorted(comp[order], np.arange(len(used) + 1))
     for k in range(len(used)):
-        mine = comp == k
-        cycles = _cycles(a[mine], b[mine]) if fill and mine.sum() <= FILL_EDGES else None
+        mine = order[bounds[k]:bounds[k + 1]]  # the opening's boundary half-edges
+        cycles = _cycles(a[mine], b[mine]) if fill and len(mine) <= FILL_EDGES else None
         tris = [_least_area_fill(mesh.vertices, c) for c in cycles] if cycles else [None]
         kept = [t for t in tris if t is not None]
         if len(kept) < len(tris):
