@@ -11,6 +11,7 @@
 - relief-scans.png: two real scans from one side (PCL's milk carton, CGAL's b9, tests/data) without and with
   `--base`: the solid the cut or carving gives, and the relief with its flat back;
 - shell-scans.png: the same two scans made 2 mm shells (`--shell 2`), from the front and from behind;
+- repair-beetle.png: the VW beetle (tests/data) as downloaded and as `repair` gives it (rebuilt from a soup);
 - view-kitten.png: the page of `printprep view` on the kitten, the paper's median surface with its points, in
   Debian's headless Chromium (scripts/install-browser; skipped without it).
 """
@@ -152,6 +153,22 @@ def shell_scans() -> None:
     _stack(panels, OUT / "shell-scans.png")
 
 
+def repair_beetle() -> None:
+    """The VW beetle (tests/data): open pieces that cross, rebuilt from a soup by `repair`, its open side capped on
+    the rim's own vertices."""
+    from printprep.io import read_mesh
+    from printprep.repair import repair
+
+    mesh, _ = read_mesh(ROOT / "tests" / "data" / "meshes" / "c3d_beetle.obj")
+    fixed, rep = repair(mesh)
+    before = (f"as downloaded: open pieces, {rep.before.count('boundary_edges')} boundary edges, "
+              f"{rep.before.count('self_intersections')} faces crossing others")
+    after = f"repaired: the region its faces wind around, the open side capped on its rim; printable {'yes' if rep.after.printable else 'no'}"
+    panels = [render_views(m, views=("iso", "front", "side", "top"), size_px=(1200, 340), title=title)
+              for m, title in ((mesh, before), (fixed, after))]
+    _stack(panels, OUT / "repair-beetle.png")
+
+
 def _facing_up(mesh: Mesh, up: np.ndarray) -> Mesh:
     """``mesh`` turned so that the unit direction ``up`` is +z (Rodrigues' rotation)."""
     axis = np.cross(up, [0.0, 0.0, 1.0])
@@ -214,7 +231,7 @@ def view_kitten() -> None:
 def main() -> None:
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
     OUT.mkdir(parents=True, exist_ok=True)
-    makers = (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, relief_scans, shell_scans, view_kitten)
+    makers = (kitten_solid, kitten_report, kitten_alphas, partial_bunny, shell_bunny, relief_scans, shell_scans, repair_beetle, view_kitten)
     wanted = sys.argv[1:]  # names of the makers to run; all when none
     for make in makers:
         if wanted and make.__name__ not in wanted:
