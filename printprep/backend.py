@@ -296,7 +296,7 @@ def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 
     # Only the faces that cross and the ring round them are remeshed (CGAL remeshing every face of a 51k-face
     # part with 460 crossing took 1.1-1.5 s): the rest keep their vertices, the same arrangement face for face
-    # (checked on the six self-intersecting files of ../shared/data and a generated 51k-face part).
+    # (checked on the six self-intersecting files of tests/data/meshes and a generated 51k-face part).
     _, first, index = np.unique(v, axis=0, return_index=True, return_inverse=True)  # exact duplicates merged, as stitching does
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first)] = np.arange(len(first))

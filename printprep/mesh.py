@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import pymeshlab
     import trimesh
 
-__all__ = ["Mesh", "drop_unreferenced", "face_keys", "membrane_faces", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
+__all__ = ["Mesh", "drop_unreferenced", "face_keys", "vertex_keys", "membrane_faces", "signed_volume", "face_tetrahedra", "face_areas", "face_normals"]
 
 
 @dataclass
@@ -138,11 +138,15 @@ def drop_unreferenced(mesh: Mesh) -> Mesh:
     return Mesh(mesh.vertices[used], renumbered[mesh.faces], mesh.name, list(mesh.warnings))
 
 
+def vertex_keys(points: np.ndarray) -> np.ndarray:
+    """(..., ) one opaque key per point of ``points`` (..., 3): its three coordinates' bits (equal keys, equal positions)."""
+    return np.ascontiguousarray(points, dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]
+
+
 def face_keys(mesh: Mesh) -> np.ndarray:
     """(faces,) one opaque key per face: its three vertex positions, in any order (a face of another mesh with
     the same corners has the same key, whatever its vertex indices or turn)."""
-    corners = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64).view(np.dtype((np.void, 24)))[..., 0]  # (n, 3)
-    return np.sort(corners, axis=1).view(np.dtype((np.void, 72)))[:, 0]
+    return np.sort(vertex_keys(mesh.vertices[mesh.faces]), axis=1).view(np.dtype((np.void, 72)))[:, 0]
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ import numpy as np
 
 from printprep import backend
 from printprep.errors import BackendError, InputError, NotPrintable
-from printprep.mesh import Mesh, drop_unreferenced, face_areas, face_keys, membrane_faces
+from printprep.mesh import Mesh, drop_unreferenced, face_areas, face_keys, membrane_faces, vertex_keys
 from printprep.settle import APART, settle
 from printprep.validate import DEGENERATE_AREA, Validation, edge_topology, shell_labels, shell_volumes, validate
 
@@ -269,10 +269,7 @@ def _pull_in(source: Mesh, mesh: Mesh, val: Validation) -> tuple[Mesh, Validatio
     invented stands off the part. Only when the result still validates as printable; else None."""
     from trimesh.proximity import closest_point
 
-    def keys(v: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(v, dtype=np.float64).view(np.dtype((np.void, 24)))[:, 0]
-
-    added = np.flatnonzero(~np.isin(keys(mesh.vertices), keys(source.vertices)))
+    added = np.flatnonzero(~np.isin(vertex_keys(mesh.vertices), vertex_keys(source.vertices)))
     if not len(added):
         return None
     nearest, distance, _ = closest_point(source.to_trimesh(), mesh.vertices[added])

@@ -20,7 +20,7 @@ The trouble is the faces PyMeshLab flags, the degenerate faces, the faces on an 
 faces or in a membrane, and the vertices the split copied; SETTLE_RINGS rings of neighbours round it are
 tried, fewest first, until the result validates. A vertex moves by at most APART, or onto a vertex it
 shares a sliver with: the surface stays where the winding number put it (within 1e-6 of the diagonal).
-On the six self-intersecting files of ../shared/data this is what makes Wuson (51 open bodies rebuilt
+On the six self-intersecting files of tests/data/meshes this is what makes Wuson (51 open bodies rebuilt
 from a soup) printable; manmade parts whose arrangement has slivers only (manifold's self_intersectA)
 settle by the collapses alone, every face away from the crossings kept.
 """
