@@ -6,7 +6,8 @@
 Each measurement runs in its own process (peak RSS is that process's ru_maxrss). For every
 input the bare `scipy.spatial.Delaunay` of the same points is timed too, as the floor of a
 Qhull-based MCA, and Open3D's alpha shape where Open3D is installed. `run` is timed with
-Qhull and, where MeshPy is installed (printprep[tetgen]), again with TetGen. Results go to
+HXT (Gmsh, the default where Gmsh loads), with Qhull and, where MeshPy is installed
+(printprep[tetgen]), with TetGen (`--engines` chooses). Results go to
 benchmarks/results/latest.json; benchmarks/README.md keeps the latest table.
 """
 
@@ -161,7 +162,8 @@ def main() -> None:
     ap.add_argument("--shapes", nargs="*", default=["spot"], choices=["spot", "torus"], help="sampled shapes")
     ap.add_argument("--noise", type=float, nargs="*", default=[0.0], help="Gaussian noise, shares of the diagonal")
     ap.add_argument("--run-pictures", action="store_true", help="time `run` with the report's pictures, as a user runs it")
-    ap.add_argument("--engines", nargs="*", default=["qhull", "tetgen"], choices=["qhull", "tetgen"], help="Delaunay programs (TetGen when MeshPy is installed)")
+    ap.add_argument("--engines", nargs="*", default=["hxt", "qhull", "tetgen"], choices=["hxt", "qhull", "tetgen"],
+                    help="Delaunay programs (HXT where Gmsh loads, TetGen where MeshPy is installed)")
     ap.add_argument("--every-face", action="store_true", help="also time `run --no-simplify`, before each default run")
     ap.add_argument("--child", nargs="+")
     args = ap.parse_args()
@@ -187,12 +189,15 @@ def main() -> None:
         has_o3d = True
     except ImportError:
         has_o3d = False
+    from printprep.mca.delaunay import _gmsh_missing
+
     try:
         import meshpy.tet  # noqa: F401
 
         engines = list(args.engines)
     except ImportError:
-        engines = [e for e in args.engines if e == "qhull"]
+        engines = [e for e in args.engines if e != "tetgen"]
+    engines = [e for e in engines if e != "hxt" or _gmsh_missing() is None]
     rows = []
     for label, path in inputs:
         print(f"... {label}", file=sys.stderr)

@@ -72,6 +72,8 @@ def _preload(library: str) -> None:
         import pymeshlab  # noqa: F401
     elif library == "libigl":
         from igl.copyleft import cgal  # noqa: F401
+    elif library == "Gmsh":
+        import gmsh  # noqa: F401
 
 
 def die_with_parent() -> None:

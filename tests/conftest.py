@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from printprep.cli import app
 from printprep.io import read_mesh
+from printprep.mca import delaunay
 
 DATA = Path(__file__).parent / "data"
 CLOUDS = DATA / "clouds"
@@ -24,10 +25,11 @@ REFINED_FILL = ({"selfintersection": True, "refinehole": False}, {"selfintersect
 
 @pytest.fixture(autouse=True)
 def qhull_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The suite meshes with Qhull, the Delaunay every install has, whatever else is installed;
-    PRINTPREP_TEST_DELAUNAY=tetgen runs it on TetGen instead. Tests of the choice itself set
-    PRINTPREP_DELAUNAY (test_delaunay_engines.py)."""
-    monkeypatch.setenv("PRINTPREP_DELAUNAY", os.environ.get("PRINTPREP_TEST_DELAUNAY", "qhull"))
+    """The suite meshes with the Delaunay a user gets: HXT (Gmsh) where Gmsh loads, else Qhull, never the
+    optional TetGen; PRINTPREP_TEST_DELAUNAY=qhull or tetgen runs it on that program instead. Tests of the
+    choice itself set PRINTPREP_DELAUNAY (test_delaunay_engines.py)."""
+    default = "hxt" if delaunay._gmsh_missing() is None else "qhull"
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", os.environ.get("PRINTPREP_TEST_DELAUNAY", default))
 
 
 @pytest.fixture

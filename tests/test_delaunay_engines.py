@@ -1,5 +1,5 @@
-"""TetGen (MeshPy, an optional extra) against Qhull: the same tetrahedra wherever they have
-volume, and the same solid, so printprep may take whichever is installed."""
+"""HXT (Gmsh, the default) and TetGen (MeshPy, an optional extra) against Qhull: the same tetrahedra
+(TetGen: wherever they have volume), and the same solid, so printprep may take whichever loads."""
 
 from __future__ import annotations
 
@@ -11,13 +11,14 @@ import pytest
 
 from printprep.errors import BackendError, InputError
 from printprep.io import read_cloud
-from printprep.mca import analyse, mesh_cloud
+from printprep.mca import analyse, delaunay, mesh_cloud
 from printprep.mca.delaunay import delaunay_engine
 
 from conftest import EXAMPLE, invoke, surface_sample
 
-# the tests that need TetGen say so; the others (the allocator switches) run everywhere
+# the tests that need TetGen or a loading Gmsh say so; the others (the allocator switches) run everywhere
 needs_tetgen = pytest.mark.skipif(importlib.util.find_spec("meshpy") is None, reason="MeshPy (printprep[tetgen]) is not installed")
+needs_hxt = pytest.mark.skipif(delaunay._gmsh_missing() is not None, reason=f"Gmsh does not load here: {delaunay._gmsh_missing()}")
 
 
 def _canonical(s: np.ndarray) -> np.ndarray:
@@ -25,12 +26,84 @@ def _canonical(s: np.ndarray) -> np.ndarray:
     return s[np.lexsort(s.T[::-1])]
 
 
-def _both(monkeypatch: pytest.MonkeyPatch, points: np.ndarray, fn=analyse):  # type: ignore[no-untyped-def]
+def _both(monkeypatch: pytest.MonkeyPatch, points: np.ndarray, fn=analyse, other: str = "tetgen"):  # type: ignore[no-untyped-def]
     out = {}
-    for engine in ("qhull", "tetgen"):
+    for engine in ("qhull", other):
         monkeypatch.setenv("PRINTPREP_DELAUNAY", engine)
         out[engine] = fn(points)
-    return out["qhull"], out["tetgen"]
+    return out["qhull"], out[other]
+
+
+def _neighbours_hold(tri) -> None:  # type: ignore[no-untyped-def]
+    """Qhull's convention: the neighbour opposite vertex j holds the other three, -1 across the hull."""
+    t, nb = tri.simplices, tri.neighbors
+    for j in range(4):
+        inner = nb[:, j] >= 0
+        facet = np.delete(t, j, axis=1)[inner]
+        assert all((t[nb[inner, j]] == facet[:, [k]]).any(axis=1).all() for k in range(3))
+        assert (nb[nb[inner, j]] == np.flatnonzero(inner)[:, None]).any(axis=1).all()  # and back
+
+
+@needs_hxt
+@pytest.mark.parametrize(("mesh_name", "noise"), [("c3d_spot.obj", 0.0), ("trimesh_20mm-xyz-cube.stl", 0.0), ("c3d_spot.obj", 2e-4)])
+def test_hxt_gives_qhulls_tetrahedra_every_one(monkeypatch: pytest.MonkeyPatch, mesh_name: str, noise: float) -> None:
+    """On the perturbed coordinates both are exact Delaunay tetrahedralizations of the whole hull: the same
+    tetrahedra, flat ones (the cube's coplanar samples) too, and the same neighbours."""
+    pts, _ = surface_sample(mesh_name, 8_000, noise=noise)
+    a, b = _both(monkeypatch, pts, other="hxt")
+    assert (a.tri.engine, b.tri.engine) == ("qhull", "hxt")
+    np.testing.assert_array_equal(a.tri.coords, b.tri.coords)
+    np.testing.assert_array_equal(_canonical(a.tri.simplices), _canonical(b.tri.simplices))
+    _neighbours_hold(b.tri)
+    assert (b.tri.neighbors < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
+
+    def adjacency(tri) -> set[frozenset[tuple[int, ...]]]:  # type: ignore[no-untyped-def]
+        rows = np.sort(tri.simplices, axis=1)
+        i, j = np.nonzero(tri.neighbors >= 0)
+        return {frozenset((tuple(rows[x]), tuple(rows[y]))) for x, y in zip(i, tri.neighbors[i, j], strict=True)}
+
+    assert adjacency(a.tri) == adjacency(b.tri)
+
+
+@needs_hxt
+def test_hxt_neighbours_past_two_million_points_take_the_two_key_sort() -> None:
+    """Below 2^21 points a facet is one 63-bit key; above, two keys. Both give the same neighbours."""
+    pts = np.random.default_rng(11).random((3_000, 3))
+    simplices, neighbours = delaunay._hxt(pts)
+    np.testing.assert_array_equal(delaunay._neighbours(simplices, 1 << 22), neighbours)
+    np.testing.assert_array_equal(delaunay._neighbours(simplices + (1 << 21), (1 << 22) + 3_000), neighbours)
+    assert (np.diff(simplices, axis=1) > 0).all()  # rows ascending, as _neighbours needs
+
+
+@needs_hxt
+@pytest.mark.parametrize("cloud", ["kitten", "spot", "cube"])
+def test_hxt_gives_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
+    if cloud == "kitten":
+        pts = read_cloud(EXAMPLE).points
+    else:
+        pts = surface_sample("c3d_spot.obj" if cloud == "spot" else "trimesh_20mm-xyz-cube.stl", 20_000)[0]
+    a, b = _both(monkeypatch, pts, mesh_cloud, other="hxt")
+    assert (a.delaunay, b.delaunay) == ("qhull", "hxt")
+    assert a.alpha == b.alpha
+    assert set(map(tuple, _canonical(a.mesh.faces))) == set(map(tuple, _canonical(b.mesh.faces)))
+
+
+@needs_hxt
+def test_when_hxt_fails_an_automatic_choice_goes_to_qhull(monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]) -> None:
+    """Gmsh gives no tetrahedra for coplanar points in 3D (and says so on its own terminal, which printprep
+    silences). Chosen automatically, Qhull takes over; chosen by name, the error surfaces."""
+    flat = np.column_stack([np.random.default_rng(3).random((200, 2)), np.zeros(200)])
+    with pytest.raises(BackendError, match=r"HXT \(Gmsh\) could not triangulate"):
+        delaunay._hxt(flat)
+    assert "coplanar" not in capfd.readouterr().out
+    cloud = np.random.default_rng(5).random((400, 3))
+    start = delaunay._hxt_start
+    monkeypatch.setattr(delaunay, "_hxt_start", lambda coords: start(flat))
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+    assert analyse(cloud).tri.engine == "qhull"
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "hxt")
+    with pytest.raises(BackendError, match="PRINTPREP_DELAUNAY=qhull"):
+        analyse(cloud)
 
 
 @needs_tetgen
@@ -51,13 +124,8 @@ def test_the_same_tetrahedra_wherever_they_have_volume(monkeypatch: pytest.Monke
     sa, sb = with_volume(a.tri), with_volume(b.tri)
     assert len(sa) > 0.5 * len(a.tri.simplices)
     np.testing.assert_array_equal(sa, sb)
-    # TetGen's neighbours follow Qhull's convention: opposite vertex j, -1 across the hull
-    t, nb = b.tri.simplices, b.tri.neighbors
-    for j in range(4):
-        inner = nb[:, j] >= 0
-        facet = np.delete(t, j, axis=1)[inner]
-        assert all((t[nb[inner, j]] == facet[:, [k]]).any(axis=1).all() for k in range(3))
-    assert (nb < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
+    _neighbours_hold(b.tri)  # TetGen's neighbours follow Qhull's convention
+    assert (b.tri.neighbors < 0).sum() == (a.tri.neighbors < 0).sum()  # the same convex hull
 
 
 @needs_tetgen
@@ -79,11 +147,18 @@ def test_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -> None:
 
 
 @needs_tetgen
+@needs_hxt
 def test_engine_choice(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
-    assert delaunay_engine() == "tetgen"  # installed here
+    assert delaunay_engine() == "hxt"  # Gmsh loads here
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "cgal")
     with pytest.raises(InputError, match="PRINTPREP_DELAUNAY='cgal'"):
+        delaunay_engine()
+    monkeypatch.setitem(sys.modules, "gmsh", None)  # as if Gmsh were not installed, or did not load
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+    assert delaunay_engine() == "tetgen"
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "hxt")
+    with pytest.raises(InputError, match="PRINTPREP_DELAUNAY=hxt needs Gmsh"):
         delaunay_engine()
     monkeypatch.setitem(sys.modules, "meshpy.tet", None)  # as if MeshPy were not installed
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
@@ -106,6 +181,7 @@ def test_when_tetgen_fails_an_automatic_choice_goes_to_qhull(monkeypatch: pytest
     cloud = np.random.default_rng(5).random((400, 3))
     tetgen = delaunay._tetgen
     monkeypatch.setattr(delaunay, "_tetgen", lambda coords: tetgen(flat))
+    monkeypatch.setitem(sys.modules, "gmsh", None)  # auto would take HXT first
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
     assert analyse(cloud).tri.engine == "qhull"
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "tetgen")
@@ -123,6 +199,10 @@ def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_pa
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
     res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k2.stl")
     assert "Delaunay by Qhull (scipy)" in res.output
+    if delaunay._gmsh_missing() is None:
+        monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
+        res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k3.stl")
+        assert "Delaunay by HXT (Gmsh)" in res.output
 
 
 def test_no_huge_pages_turns_numpys_madvise_off_unless_the_user_chose(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,6 +1,7 @@
-"""Steps 1-2 of the MCA: planarity, Delaunay (Qhull, or TetGen when installed), circumradii (vectorised, no loops).
+"""Steps 1-2 of the MCA: planarity, Delaunay (HXT from Gmsh, or Qhull, or TetGen when installed), circumradii
+(vectorised, no loops).
 
-Points are centred and scaled to unit size before Qhull or TetGen sees them (coordinates of
+Points are centred and scaled to unit size before the Delaunay program sees them (coordinates of
 1e12 or 1e-9 mesh the same as millimetres); radii are reported in the cloud's units.
 """
 
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from printprep.backend import WORKERS
+from printprep.backend import WORKERS, Pending
 from printprep.errors import BackendError, InputError
 from printprep.mca.tuning import NORMAL_NEIGHBOURS, PERTURBATION
 
@@ -36,8 +37,13 @@ QHULL_OPTIONS = "Qbb Qc Qz Q12 Q5"
 # TetGen (through MeshPy, an optional extra) gives the same non-flat tetrahedra as Qhull 3x faster;
 # see ``delaunay_engine``. Q quiet, n neighbours, J keep every input point's number.
 TETGEN_SWITCHES = "QnJ"
-ENGINES = ("auto", "qhull", "tetgen")
-ENGINE_NAMES = {"qhull": "Qhull (scipy)", "tetgen": "TetGen (MeshPy)"}
+ENGINES = ("auto", "hxt", "qhull", "tetgen")
+ENGINE_NAMES = {"hxt": "HXT (Gmsh)", "qhull": "Qhull (scipy)", "tetgen": "TetGen (MeshPy)"}
+# Gmsh's 3D algorithm 10 is HXT (Marot, Pellerin and Remacle 2019), which ``gmsh.algorithm.tetrahedralize``
+# then uses for a bare point set: the Delaunay tetrahedralization of the whole convex hull with exact
+# predicates, the same tetrahedra as Qhull's on the perturbed coordinates (tested), 8x faster at 270k points
+# (1.2 s against 10.3 s for a noisy torus) in half the memory.
+GMSH_HXT = 10
 ENGINE_VARIABLE = "PRINTPREP_DELAUNAY"
 FLAT_TOLERANCE = 1e-8  # |det| below this x (longest edge)^dim: a flat simplex
 PERTURBATION_SEED = 20240516
@@ -53,7 +59,7 @@ class Triangulation:
     Attributes
     ----------
     dim : 2 or 3
-    engine : "qhull" or "tetgen", the program that triangulated
+    engine : "hxt", "qhull" or "tetgen", the program that triangulated
     coords : (n, dim) float64, normalised (unit scale) and perturbed coordinates the triangulation was made of
     centre : (3,) float64, the cloud's centre: in 3D the perturbed points are coords x scale + centre
     scale : float, cloud units per normalised unit
@@ -205,20 +211,25 @@ def triangulate(
         tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
         spacing = median_spacing(coords, tree)
         # the points' tangent planes, for the solid's creases (creases.py): 270k points, 2 s of the
-        # other core while Qhull runs 9 s on this one. TetGen holds the GIL: after it, they would add
-        # those 2 s, so they are left to ensure_normals, beside auto alpha's spanning tree.
-        normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 and engine == "qhull" else None
+        # other core while Qhull runs 9 s on this one (HXT: 1.2 s, and its neighbours 1 s). TetGen holds the
+        # GIL: after it, they would add those 2 s, so they are left to ensure_normals, beside auto alpha's
+        # spanning tree.
+        normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 and engine != "tetgen" else None
         if meanwhile is not None:
             meanwhile()
         return spacing, normals
 
     engine = delaunay_engine() if dim == 3 else "qhull"
+    hxt = _hxt_start(coords) if engine == "hxt" else None  # forked before the thread starts
     with ThreadPoolExecutor(1) as pool:
         spacing = pool.submit(beside)
         try:
-            simplices, neighbors = _tetgen(coords) if engine == "tetgen" else _qhull(coords)
+            if hxt is not None:
+                simplices, neighbors = _hxt_result(hxt, len(coords))
+            else:
+                simplices, neighbors = _tetgen(coords) if engine == "tetgen" else _qhull(coords)
         except BackendError:
-            if engine != "tetgen" or os.environ.get(ENGINE_VARIABLE, "").strip().lower() == "tetgen":
+            if engine == "qhull" or os.environ.get(ENGINE_VARIABLE, "").strip().lower() == engine:
                 raise
             engine = "qhull"  # chosen automatically: Qhull may still manage (it tells otherwise)
             simplices, neighbors = _qhull(coords)
@@ -236,20 +247,29 @@ def measure(tri: Triangulation) -> Triangulation:
 
 
 def delaunay_engine() -> str:
-    """The Delaunay program for 3D clouds: TetGen when MeshPy is installed (``pip install
-    'printprep[tetgen]'``), else Qhull; the environment variable PRINTPREP_DELAUNAY = qhull or
-    tetgen chooses. 2D clouds always go to Qhull.
+    """The Delaunay program for 3D clouds: HXT (Gmsh, a requirement) where Gmsh loads, else TetGen when
+    MeshPy is installed (``pip install 'printprep[tetgen]'``), else Qhull; the environment variable
+    PRINTPREP_DELAUNAY = hxt, qhull or tetgen chooses. 2D clouds always go to Qhull.
 
-    Both give the same tetrahedra wherever they have volume (tested): they differ only in how
-    flat tetrahedra (four coplanar points, e.g. samples of one flat face) tile a plane, which
-    no solid keeps. TetGen uses exact predicates and took 3.3 s against Qhull's 10.3 s for 270k
-    points of Spot. MeshPy carries TetGen (AGPL-3.0) and Triangle (free for non-commercial use),
-    which is why it is an extra and not a requirement."""
+    All three give the same tetrahedra wherever they have volume (tested; HXT and Qhull the same
+    tetrahedra, flat ones too, on the perturbed coordinates): TetGen differs only in how flat
+    tetrahedra (four coplanar points, e.g. samples of one flat face) tile a plane, which no solid
+    keeps. For 270k points of a noisy torus HXT took 1.2 s, Qhull 10.3 s; TetGen took 3.3 s against
+    Qhull's 10.3 s for 270k points of Spot. Gmsh's wheel links the system's OpenGL and X libraries
+    (libGLU, libXft, ...): where they are missing Gmsh does not load and Qhull (or TetGen) is used.
+    MeshPy carries TetGen (AGPL-3.0) and Triangle (free for non-commercial use), which is why it is an
+    extra and not a requirement."""
     choice = os.environ.get(ENGINE_VARIABLE, "auto").strip().lower() or "auto"
     if choice not in ENGINES:
         raise InputError(f"{ENGINE_VARIABLE}={choice!r}: choose one of {', '.join(ENGINES)}")
     if choice == "qhull":
         return "qhull"
+    if choice in ("auto", "hxt"):
+        why = _gmsh_missing()
+        if why is None:
+            return "hxt"
+        if choice == "hxt":
+            raise InputError(f"{ENGINE_VARIABLE}=hxt needs Gmsh, which does not load here ({why})")
     try:
         import meshpy.tet  # noqa: F401
     except ImportError:
@@ -257,6 +277,103 @@ def delaunay_engine() -> str:
             raise InputError(f"{ENGINE_VARIABLE}=tetgen needs MeshPy: pip install 'printprep[tetgen]'") from None
         return "qhull"
     return "tetgen"
+
+
+def _gmsh_missing() -> str | None:
+    """Why Gmsh cannot be used here (one line), or None."""
+    try:
+        import gmsh  # noqa: F401
+    except ImportError as exc:  # not installed
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    except OSError as exc:  # installed, but a library it links is missing (libGLU.so.1: cannot open ...)
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return None
+
+
+def _hxt(coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """HXT's Delaunay tetrahedralization through Gmsh: (simplices, neighbours opposite each vertex, -1 on
+    the hull)."""
+    return _hxt_result(_hxt_start(coords), len(coords))
+
+
+def _hxt_start(coords: np.ndarray) -> Pending:
+    """HXT started in a forked child. Gmsh runs HXT in an OpenMP team, and GNU OpenMP does not survive a
+    fork: a process that had run one hung in the next child that did (printprep forks for PyMeshLab, the
+    batch's workers, the viewer's engine). The child is forked before ``triangulate``'s thread starts."""
+    return Pending("the Delaunay step", _hxt_child, coords, library="Gmsh")
+
+
+def _hxt_result(pending: Pending, n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """(simplices in ascending rows, neighbours): Gmsh gives no neighbours, ``_neighbours`` finds them."""
+    try:
+        tets = pending.result()
+    except BackendError as exc:
+        raise BackendError(f"HXT (Gmsh) could not triangulate the cloud ({exc}); PRINTPREP_DELAUNAY=qhull tries Qhull") from exc
+    if len(tets) == 0:  # coplanar or collinear points: Gmsh says so on its terminal and gives nothing
+        raise BackendError("HXT (Gmsh) could not triangulate the cloud (all points nearly coplanar); PRINTPREP_DELAUNAY=qhull tries Qhull")
+    simplices = _sorted_rows(tets)
+    return simplices, _neighbours(simplices, n_points)
+
+
+def _hxt_child(coords: np.ndarray) -> np.ndarray:
+    """(t, 4) int32 tetrahedra, Gmsh's numbers less one (in the child)."""
+    import gmsh
+
+    # interruptible=False: Gmsh would take SIGINT from Python; readConfigFiles=False: no user's ~/.gmshrc
+    gmsh.initialize(readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Verbosity", 0)  # its warnings (duplicate points skipped) not on our terminal
+        gmsh.option.setNumber("General.NumThreads", 1)  # the other core computes the points' normals meanwhile
+        gmsh.option.setNumber("Mesh.Algorithm3D", GMSH_HXT)
+        tets, _ = gmsh.algorithm.tetrahedralize(np.ascontiguousarray(coords, dtype=np.float64).ravel())
+    finally:
+        gmsh.finalize()
+    out = np.asarray(tets, dtype=np.int64).reshape(-1, 4) - 1  # Gmsh numbers from 1
+    return out.astype(np.int32)  # half the bytes back to the parent
+
+
+def _sorted_rows(simplices: np.ndarray) -> np.ndarray:
+    """Each tetrahedron's vertices in ascending order, by a sorting network on the columns (5 comparisons;
+    np.sort along rows of four is 6x slower). The order of a simplex's vertices carries nothing here: its
+    orientation is measured (``Triangulation.positive``)."""
+    a, b, c, d = (simplices[:, k] for k in range(4))
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    c, d = np.minimum(c, d), np.maximum(c, d)
+    a, c = np.minimum(a, c), np.maximum(a, c)
+    b, d = np.minimum(b, d), np.maximum(b, d)
+    b, c = np.minimum(b, c), np.maximum(b, c)
+    return np.column_stack([a, b, c, d]).astype(np.int64)
+
+
+def _neighbours(simplices: np.ndarray, n_points: int) -> np.ndarray:
+    """(t, 4) the tetrahedron across the facet opposite each vertex, -1 across the hull, for rows of
+    ascending vertices: each facet is a key of its three vertices, and the two tetrahedra that hold a key
+    are neighbours. One key in 63 bits below 2^21 points; two above (lexsort)."""
+    t = len(simplices)
+    cols = [simplices[:, k].astype(np.int64) for k in range(4)]
+    facets = [(cols[1], cols[2], cols[3]), (cols[0], cols[2], cols[3]), (cols[0], cols[1], cols[3]), (cols[0], cols[1], cols[2])]
+    if n_points < 1 << 21:
+        key = np.empty((t, 4), np.int64)
+        for j, (x, y, z) in enumerate(facets):
+            key[:, j] = (x << 42) | (y << 21) | z
+        key = key.ravel()
+        order = np.argsort(key)
+        sorted_key = key[order]
+        same = np.flatnonzero(sorted_key[1:] == sorted_key[:-1])
+    else:
+        high = np.empty((t, 4), np.int64)
+        low = np.empty((t, 4), np.int64)
+        for j, (x, y, z) in enumerate(facets):
+            high[:, j], low[:, j] = x, (y << 32) | z
+        high, low = high.ravel(), low.ravel()
+        order = np.lexsort((low, high))
+        h, lo = high[order], low[order]
+        same = np.flatnonzero((h[1:] == h[:-1]) & (lo[1:] == lo[:-1]))
+    first, second = order[same], order[same + 1]
+    across = np.full(4 * t, -1, np.int64)
+    across[first] = second >> 2
+    across[second] = first >> 2
+    return across.reshape(t, 4)
 
 
 def _qhull(coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
