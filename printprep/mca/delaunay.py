@@ -353,19 +353,19 @@ def _neighbours(simplices: np.ndarray, n_points: int) -> np.ndarray:
     cols = [simplices[:, k].astype(np.int64) for k in range(4)]
     facets = [(cols[1], cols[2], cols[3]), (cols[0], cols[2], cols[3]), (cols[0], cols[1], cols[3]), (cols[0], cols[1], cols[2])]
     if n_points < 1 << 21:
-        key = np.empty((t, 4), np.int64)
+        keys = np.empty((t, 4), np.int64)
         for j, (x, y, z) in enumerate(facets):
-            key[:, j] = (x << 42) | (y << 21) | z
-        key = key.ravel()
+            keys[:, j] = (x << 42) | (y << 21) | z
+        key = keys.ravel()
         order = np.argsort(key)
         sorted_key = key[order]
         same = np.flatnonzero(sorted_key[1:] == sorted_key[:-1])
     else:
-        high = np.empty((t, 4), np.int64)
-        low = np.empty((t, 4), np.int64)
+        highs = np.empty((t, 4), np.int64)
+        lows = np.empty((t, 4), np.int64)
         for j, (x, y, z) in enumerate(facets):
-            high[:, j], low[:, j] = x, (y << 32) | z
-        high, low = high.ravel(), low.ravel()
+            highs[:, j], lows[:, j] = x, (y << 32) | z
+        high, low = highs.ravel(), lows.ravel()
         order = np.lexsort((low, high))
         h, lo = high[order], low[order]
         same = np.flatnonzero((h[1:] == h[:-1]) & (lo[1:] == lo[:-1]))
