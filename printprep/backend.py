@@ -46,10 +46,13 @@ def _guard(mesh: Mesh, step: str) -> None:
         )
 
 
-def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...]) -> None:
+def _child(conn: Any, func: Callable[..., Any], args: tuple[Any, ...], parent_end: Any) -> None:
     import faulthandler
 
     faulthandler.disable()  # a crash here is reported by the parent, not dumped to the terminal
+    # The fork copied the parent's end of the pipe too: closed here, a parent that died (a batch worker killed)
+    # makes the answer fail at once (EPIPE) instead of blocking for ever on a full pipe (HXT's tetrahedra, MBs).
+    parent_end.close()
     result: tuple[Any, ...]
     try:
         result = ("ok", func(*args))
@@ -92,7 +95,7 @@ class Pending:
         ctx = mp.get_context("fork")
         self.step, self.library = step, library
         self._conn, child = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_child, args=(child, func, args), daemon=True)
+        self._proc = ctx.Process(target=_child, args=(child, func, args, self._conn), daemon=True)
         self._proc.start()
         child.close()
 

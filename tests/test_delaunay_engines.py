@@ -199,10 +199,16 @@ def test_cli_says_which_delaunay(monkeypatch: pytest.MonkeyPatch, runner, tmp_pa
     monkeypatch.setenv("PRINTPREP_DELAUNAY", "qhull")
     res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k2.stl")
     assert "Delaunay by Qhull (scipy)" in res.output
+    assert "Gmsh does not load" not in res.output  # Qhull was asked for
+    monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
     if delaunay._gmsh_missing() is None:
-        monkeypatch.setenv("PRINTPREP_DELAUNAY", "auto")
         res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k3.stl")
-        assert "Delaunay by HXT (Gmsh)" in res.output
+        assert "Delaunay by HXT (Gmsh)" in res.output and "Gmsh does not load" not in res.output
+    monkeypatch.setitem(sys.modules, "gmsh", None)  # as if Gmsh's system libraries were missing
+    res = invoke(runner, "mesh", EXAMPLE, "-o", tmp_path / "k4.stl")
+    assert res.exit_code == 0, res.output
+    assert "Delaunay by TetGen (MeshPy)" in res.output
+    assert "Gmsh does not load here" in res.output and "system libraries" in res.output
 
 
 def test_no_huge_pages_turns_numpys_madvise_off_unless_the_user_chose(monkeypatch: pytest.MonkeyPatch) -> None:

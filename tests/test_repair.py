@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -116,6 +117,36 @@ def test_a_cancelled_child_is_stopped() -> None:
     pending.cancel()
     assert time.perf_counter() - start < 5
     assert not pending._proc.is_alive() and pending._proc.exitcode == -signal.SIGKILL
+
+
+def _megabytes(n: int) -> bytes:
+    return b"x" * (n << 20)
+
+
+def test_a_child_whose_parent_died_does_not_wait_for_ever_on_its_answer() -> None:
+    """A batch worker killed mid-task leaves its forked child (HXT's tetrahedra, megabytes) with no reader: it
+    exits, instead of blocking on the full pipe and holding the batch's output pipes open."""
+    import psutil
+
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the "worker": starts a child with a large answer and dies without reading it
+        pending = backend.Pending("a test step", _megabytes, 8)
+        os.write(write, str(pending._proc.pid).encode())
+        os._exit(0)
+    os.waitpid(pid, 0)
+    orphan = int(os.read(read, 32))
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            if psutil.Process(orphan).status() == psutil.STATUS_ZOMBIE:
+                break
+        except psutil.NoSuchProcess:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(orphan, signal.SIGKILL)
+        pytest.fail("the orphaned child still waits to send its answer")
 
 
 def test_unreferenced_vertices_are_dropped_in_order() -> None:

@@ -33,7 +33,7 @@ from printprep.errors import InputError, NotPrintable
 from printprep.io import WRITE_FORMATS, check_output_path, read_cloud, write_mesh
 from printprep.mca import analyse, extract, prepare_points, uses_solid
 from printprep.mca.cleaning import clean_points
-from printprep.mca.delaunay import ENGINE_NAMES
+from printprep.mca.delaunay import ENGINE_NAMES, engine_note
 from printprep.mca.one_view import check_shell, make_relief, make_shell, wants_relief
 from printprep.mca.smoothing import smoothed
 from printprep.mca.tuning import RELIEF_BACK_MM
@@ -130,6 +130,8 @@ def mesh(
     out.print(f"points    {len(points)} meshed ({c.n_read} in the file; {c.n_nonfinite} NaN rows dropped, "
               f"{c.n_duplicates} duplicates merged{'; thinned from ' + str(thin['before']) if thin['after'] != thin['before'] else ''})")
     out.print(f"{'2D' if res.planar else '3D'}        {res.n_simplices} {'triangles (planar cloud)' if res.planar else 'tetrahedra'} ({res.n_flat} flat excluded; Delaunay by {ENGINE_NAMES[res.delaunay]})")
+    if not res.planar and (note := engine_note(res.delaunay)) is not None:
+        out.print(f"note      {note}")
     out.print(f"alpha     {res.alpha:.6g} {units.value} ({res.rule}; spectrum {spec['min']:.4g} .. {spec['max']:.4g}, median {spec['median']:.4g}, a radius in the cloud's units)")
     if res.solid_rule:
         kind_of = "triangles" if res.planar else "tetrahedra"

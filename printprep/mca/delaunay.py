@@ -22,7 +22,7 @@ from printprep.backend import WORKERS, Pending
 from printprep.errors import BackendError, InputError
 from printprep.mca.tuning import NORMAL_NEIGHBOURS, PERTURBATION
 
-__all__ = ["Triangulation", "triangulate", "measure", "circumcentres", "delaunay_engine", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
+__all__ = ["Triangulation", "triangulate", "measure", "circumcentres", "delaunay_engine", "engine_note", "plane_frame", "median_spacing", "facet_radius", "FACET_OTHERS", "ENGINES", "ENGINE_NAMES"]
 
 # FACET_OTHERS[d][j]: the local vertex indices of the facet opposite vertex j
 # (orientation is fixed later, geometrically, against the opposite vertex).
@@ -279,13 +279,21 @@ def delaunay_engine() -> str:
     return "tetgen"
 
 
+def engine_note(engine: str) -> str | None:
+    """What to tell a user whose 3D cloud went to Qhull only because Gmsh does not load, or None."""
+    choice = os.environ.get(ENGINE_VARIABLE, "auto").strip().lower() or "auto"
+    why = _gmsh_missing() if engine != "hxt" and choice == "auto" else None
+    if why is None:
+        return None
+    return (f"Gmsh does not load here ({why}), so {ENGINE_NAMES.get(engine, engine)} triangulated, slower than Gmsh's HXT "
+            "(Qhull 8x at 270k points): the README's set-up names the system libraries Gmsh needs")
+
+
 def _gmsh_missing() -> str | None:
     """Why Gmsh cannot be used here (one line), or None."""
     try:
         import gmsh  # noqa: F401
-    except ImportError as exc:  # not installed
-        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    except OSError as exc:  # installed, but a library it links is missing (libGLU.so.1: cannot open ...)
+    except (ImportError, OSError) as exc:  # not installed; or a library it links is missing (libGLU.so.1: cannot open ...)
         return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     return None
 
