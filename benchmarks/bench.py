@@ -60,6 +60,22 @@ def _noisy(pts: np.ndarray, noise: float, seed: int = 8) -> np.ndarray:
     return pts + np.random.default_rng(seed).normal(scale=noise * diag, size=pts.shape)
 
 
+MAKERS = {"spot": ("Spot", spot_points), "torus": ("torus", torus_points)}
+
+
+def sampled_inputs(shapes: list[str], sizes: list[int], noises: list[float], prefix: str = "") -> list[tuple[str, Path]]:
+    """(label, .npy path) of each shape sampled at each size with each noise (a share of the diagonal), saved in RESULTS."""
+    inputs = []
+    for shape in shapes:
+        name, make = MAKERS[shape]
+        for n in sizes:
+            for noise in noises:
+                path = RESULTS / f"{prefix}{shape}_{n}_{noise:g}.npy"
+                np.save(path, _noisy(make(n), noise))
+                inputs.append((f"{name} sample {n:,}" + (f", noise {noise:.2%}" if noise else ""), path))
+    return inputs
+
+
 def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -174,15 +190,7 @@ def main() -> None:
         print(json.dumps(fn(*rest)))
         return
     RESULTS.mkdir(parents=True, exist_ok=True)
-    inputs = [("kitten (shipped scan)", ROOT / "examples" / "kitten.xyz")]
-    makers = {"spot": ("Spot", spot_points), "torus": ("torus", torus_points)}
-    for shape in args.shapes:
-        name, make = makers[shape]
-        for n in args.sizes:
-            for noise in args.noise:
-                path = RESULTS / f"{shape}_{n}_{noise:g}.npy"
-                np.save(path, _noisy(make(n), noise))
-                inputs.append((f"{name} sample {n:,}" + (f", noise {noise:.2%}" if noise else ""), path))
+    inputs = [("kitten (shipped scan)", ROOT / "examples" / "kitten.xyz"), *sampled_inputs(args.shapes, args.sizes, args.noise)]
     try:
         import open3d  # noqa: F401
 

@@ -81,7 +81,7 @@ def main() -> None:
         path = Path(tmp) / "torus.npy"
         np.save(path, pts)
         print(f"noisy torus, {a.points:,} points, noise sigma {sigma:.4f} mm (0.02% of the {diag:.1f} mm diagonal); "
-              f"true surface's noise-free points: mean distance {torus_distance(pts).mean() / sigma:.2f} sigma")
+              f"the scanned points themselves lie at a mean distance of {torus_distance(pts).mean() / sigma:.2f} sigma from the truth")
         print("| how | points meshed | faces | s | peak RSS GB | volume vs the true torus | surface to the truth: mean, p99 (sigma) |")
         print("|---|---|---|---|---|---|---|")
         for label, extra in ((f"whole ({a.points:,})", []), (f"--voxel {voxel:.4f}", ["--voxel", f"{voxel:.6f}"]),

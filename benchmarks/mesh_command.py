@@ -20,12 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench import RESULTS, _noisy, child, spot_points, torus_points  # noqa: E402
-
-MAKERS = {"spot": ("Spot", spot_points), "torus": ("torus", torus_points)}
+from bench import MAKERS, RESULTS, child, sampled_inputs  # noqa: E402
 
 
 def timed_command(path: Path, engine: str) -> tuple[float, float, str]:
@@ -56,19 +52,13 @@ def main() -> None:
     RESULTS.mkdir(parents=True, exist_ok=True)
     print("| input | Delaunay by | bare Qhull s | `printprep mesh` s | mesh / bare Qhull | peak RSS MB (Qhull / mesh) | the command's stages (s) |")
     print("|---|---|---|---|---|---|---|")
-    for shape in args.shapes:
-        name, make = MAKERS[shape]
-        for n in args.sizes:
-            for noise in args.noise:
-                path = RESULTS / f"mesh_{shape}_{n}_{noise:g}.npy"
-                np.save(path, _noisy(make(n), noise))
-                label = f"{name} {n:,}" + (f", noise {noise:.2%}" if noise else "")
-                bare = child("qhull", str(path))
-                for engine in args.engines:
-                    wall, rss, stages = timed_command(path, engine)
-                    print(f"| {label} | {engine} | {bare['delaunay_s']:.2f} | {wall:.2f} | {wall / bare['delaunay_s']:.2f} | "
-                          f"{bare['peak_rss_mb']:.0f} / {rss:.0f} | {stages} |", flush=True)
-                path.unlink()
+    for label, path in sampled_inputs(args.shapes, args.sizes, args.noise, prefix="mesh_"):
+        bare = child("qhull", str(path))
+        for engine in args.engines:
+            wall, rss, stages = timed_command(path, engine)
+            print(f"| {label} | {engine} | {bare['delaunay_s']:.2f} | {wall:.2f} | {wall / bare['delaunay_s']:.2f} | "
+                  f"{bare['peak_rss_mb']:.0f} / {rss:.0f} | {stages} |", flush=True)
+        path.unlink()
 
 
 if __name__ == "__main__":
