@@ -211,9 +211,9 @@ def triangulate(
         tree = cKDTree(coords, balanced_tree=False, compact_nodes=False)
         spacing = median_spacing(coords, tree)
         # the points' tangent planes, for the solid's creases (creases.py): 270k points, 2 s of the
-        # other core while Qhull runs 9 s on this one (HXT: 1.2 s, and its neighbours 1 s). TetGen holds the
-        # GIL: after it, they would add those 2 s, so they are left to ensure_normals, beside auto alpha's
-        # spanning tree.
+        # other core while Qhull runs 9 s on this one. Beside HXT (1.2 s, and its neighbours 1.6 s, on a slow
+        # day) they are what sets the step's length. TetGen holds the GIL: after it, they would add those 2 s,
+        # so they are left to ensure_normals, beside auto alpha's spanning tree.
         normals = point_normals(coords, tree, NORMAL_NEIGHBOURS) if dim == 3 and engine != "tetgen" else None
         if meanwhile is not None:
             meanwhile()
@@ -280,7 +280,7 @@ def delaunay_engine() -> str:
 
 
 def engine_note(engine: str) -> str | None:
-    """What to tell a user whose 3D cloud went to Qhull only because Gmsh does not load, or None."""
+    """What to tell a user whose 3D cloud went to another program only because Gmsh does not load, or None."""
     choice = os.environ.get(ENGINE_VARIABLE, "auto").strip().lower() or "auto"
     why = _gmsh_missing() if engine != "hxt" and choice == "auto" else None
     if why is None:
