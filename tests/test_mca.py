@@ -39,6 +39,24 @@ def test_circumradius_of_known_simplices() -> None:
     assert flat[0] and np.isinf(radius[0])
 
 
+def test_facet_areas_are_the_triangles_opposite_each_vertex() -> None:
+    """``facet_area`` (grouped by the local vertex, block by block) against each facet's own triangle."""
+    from printprep.mca.boundary import facet_area
+
+    an = analyse(np.random.default_rng(5).random((2000, 3)) * [30.0, 20.0, 10.0])
+    tri = an.tri
+    rng = np.random.default_rng(6)
+    tets = rng.integers(0, tri.n_simplices, 100_000)  # more than a block, every local vertex
+    j = rng.integers(0, 4, len(tets))
+    corners = tri.coords[tri.simplices[tets]] * tri.scale
+    mine = np.ones((len(tets), 4), bool)
+    mine[np.arange(len(tets)), j] = False
+    facet = corners[mine].reshape(-1, 3, 3)
+    expected = 0.5 * np.linalg.norm(np.cross(facet[:, 1] - facet[:, 0], facet[:, 2] - facet[:, 0]), axis=1)
+    assert np.allclose(facet_area(tri, tets, j), expected, rtol=1e-12, atol=0)
+    assert facet_area(tri, tets[:0], j[:0]).shape == (0,)
+
+
 def test_paper_rule_is_the_faces_used_once() -> None:
     """--alpha median --paper: keep tets with radius <= median, drop the faces two kept tets share."""
     pts = np.random.default_rng(3).random((300, 3))

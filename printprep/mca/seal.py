@@ -28,7 +28,7 @@ from scipy.sparse import coo_matrix, csr_matrix, diags
 from scipy.sparse.linalg import cg
 
 from printprep.mca.boundary import boundary_normals, facet_area
-from printprep.mca.delaunay import Triangulation, circumcentres, ensure_normals
+from printprep.mca.delaunay import Triangulation, _by_chunks, _circumcentre_block, ensure_normals
 from printprep.mca.facet_graph import Dual
 from printprep.mca.manifold_repair import VertexStar
 from printprep.mca.tangent_planes import neighbour_sums, outward_normals
@@ -93,28 +93,41 @@ def _agreement(tri: Triangulation, normals: np.ndarray) -> tuple[csr_matrix, csr
       off the sealed part with centroids; 1.2% with circumcentres)."""
     assert tri.near is not None
     n, k = tri.near.shape
-    rows = np.repeat(np.arange(n), k - 1)
-    cols = tri.near[:, 1:].ravel().astype(np.int64)
+    rows = np.repeat(np.arange(n, dtype=np.int32), k - 1)
+    cols = tri.near[:, 1:].ravel().astype(np.int32)
     dot = np.einsum("ij,ij->i", normals[rows], normals[cols])
     step = tri.coords[cols] - tri.coords[rows]
     step /= np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-300)
     across = 0.5 * (np.abs(np.einsum("ij,ij->i", step, normals[rows])) + np.abs(np.einsum("ij,ij->i", step, normals[cols])))
     near = np.sign(dot) * dot**2 * np.clip(1.0 - SEAL_ACROSS * across, 0.0, None)
-    s = tri.simplices
-    side = circumcentres(tri)[:, None, :] - tri.coords[s]  # (t, 4, 3): each vertex to the circumcentre
-    side /= np.maximum(np.linalg.norm(side, axis=2, keepdims=True), 1e-300)
-    along = np.einsum("tkj,tkj->tk", side, normals[s])
-    along[tri.flat] = 0.0
-    along[np.abs(along) <= SEAL_SIDE] = 0.0
-    a, b = _PAIRS[:, 0], _PAIRS[:, 1]
-    shared = (along[:, a] * along[:, b]).ravel()
-    u, v = s[:, a].ravel(), s[:, b].ravel()
-    keep = shared != 0
-    signed = coo_matrix(
-        (np.concatenate([near, shared[keep]]), (np.concatenate([rows, u[keep]]), np.concatenate([cols, v[keep]]))), shape=(n, n)
-    ).tocsr()  # (duplicates summed)
+    shared, u, v = _by_chunks(_shared_block, np.arange(tri.n_simplices), tri, normals)
+    signed = coo_matrix((np.concatenate([near, shared]), (np.concatenate([rows, u]), np.concatenate([cols, v]))), shape=(n, n)).tocsr()  # (duplicates summed)
     signed = signed + signed.T
     return signed, abs(signed)
+
+
+def _shared_block(tri: Triangulation, normals: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(value, u, v) of the tetrahedra ``tets``' relations between their vertex pairs (u, v): the product of the
+    circumcentre's sides of the two (``_sides``), where not 0. Block by block: with the (t, 4, 3) and (6t,)
+    temporaries at once, a 50k-point torus's ``_agreement`` took 1.1 s, 0.6 s of it here."""
+    s = tri.simplices[tets]
+    along = _sides(tri, normals, s, tri.flat[tets])
+    shared = (along[:, _PAIRS[:, 0]] * along[:, _PAIRS[:, 1]]).ravel()
+    keep = shared != 0
+    return shared[keep], s[:, _PAIRS[:, 0]].ravel()[keep].astype(np.int32), s[:, _PAIRS[:, 1]].ravel()[keep].astype(np.int32)
+
+
+def _sides(tri: Triangulation, normals: np.ndarray, s: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """(b, 4) for each of the tetrahedra ``s`` (b, 4), its circumcentre's direction off each vertex's tangent plane
+    (the cosine with the vertex's normal; 0 within SEAL_SIDE, and for ``flat`` tetrahedra)."""
+    centre = _circumcentre_block(tri.coords, s)
+    centre[flat] = tri.coords[s[flat]].mean(axis=1)  # (as ``circumcentres``)
+    side = centre[:, None, :] - tri.coords[s]  # each vertex to the circumcentre
+    side /= np.maximum(np.linalg.norm(side, axis=2, keepdims=True), 1e-300)
+    along: np.ndarray = np.einsum("tkj,tkj->tk", side, normals[s])
+    along[flat] = 0.0
+    along[np.abs(along) <= SEAL_SIDE] = 0.0
+    return along
 
 
 _PAIRS = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)])  # a tetrahedron's vertex pairs
@@ -185,14 +198,18 @@ def _front_and_behind(tri: Triangulation, normals: np.ndarray, star: VertexStar)
     lengths = np.diff(star.ptr)
     owner = np.repeat(np.arange(n), lengths)  # (the star lists each point's tetrahedra together, points in order)
     tets = star.order
-    centroid = tri.coords[tri.simplices].mean(axis=1)  # per tetrahedron, then indexed: not (4n, 4, 3) corners
-    direction = centroid[tets] - tri.coords[owner]
-    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
-    along = np.einsum("ij,ij->i", direction, normals[owner])
-    along = np.where(tri.flat[tets], 0.0, along)
+    along = _by_chunks(_along_block, np.arange(len(tets)), tri, normals, owner, tets)  # in blocks: 0.40 -> 0.13 s at 50k points
     starts = star.ptr[:-1][lengths > 0]
     # the first tetrahedron of largest (smallest) ``along`` in each point's run: two lexsorts took 2.9 s at 50k points
     return tets[_first_at(along, owner, np.maximum.reduceat(along, starts))], tets[_first_at(along, owner, np.minimum.reduceat(along, starts))]
+
+
+def _along_block(tri: Triangulation, normals: np.ndarray, owner: np.ndarray, tets: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """For the star's entries ``rows``: the direction from the point to its tetrahedron's centroid, along its normal."""
+    t, p = tets[rows], owner[rows]
+    direction = tri.coords[tri.simplices[t]].mean(axis=1) - tri.coords[p]
+    direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
+    return np.where(tri.flat[t], 0.0, np.einsum("ij,ij->i", direction, normals[p]))
 
 
 def _first_at(values: np.ndarray, owner: np.ndarray, extreme: np.ndarray) -> np.ndarray:
