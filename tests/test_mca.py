@@ -690,7 +690,8 @@ def test_a_solid_where_the_carving_leaks_is_the_cut_and_at_autos_alpha_is_autos(
     assert faces(again) == faces(auto) and again.stats["simplices_in_pockets"] == auto.stats["simplices_in_pockets"]
     leaking = [r["alpha"] for r in auto.stats["ladder"] if r["alpha"] < auto.alpha]
     assert leaking
-    assert S.find_cut(an) and an.cut is not None
+    an.cut = S.find_cut(an.tri, an.dual)  # (as printprep view's helper finds it)
+    assert an.cut is not None
     built = Counter()
     original = S.algorithm.make_manifold
 

@@ -420,3 +420,40 @@ def test_the_report_shows_the_part_in_3d_offline(runner, tmp_path: Path, browser
     image = browser.execute_script("return arguments[0].toDataURL()", canvas)
     browser.find_element("css selector", "input[name=pp3d-layer][value=overhang]").click()
     assert browser.execute_script("return arguments[0].toDataURL()", canvas) != image  # the overhangs coloured
+
+
+def _cloud_file(tmp_path: Path, n: int = 6_000) -> Path:
+    import trimesh
+
+    truth = trimesh.creation.torus(40, 14, major_sections=128, minor_sections=64)
+    source = tmp_path / "torus.xyz"
+    np.savetxt(source, trimesh.sample.sample_surface(truth, n, seed=4)[0], fmt="%.6f")
+    return source
+
+
+def test_the_helpers_cut_is_the_one_extract_finds(tmp_path: Path) -> None:
+    """The minimum cut found by the helper forked while the cloud is analysed is the cut ``extract`` finds
+    in-process, tetrahedron for tetrahedron and normal for normal."""
+    from printprep.mca.algorithm import find_cut
+    from printprep.view.explorer import _prepare
+
+    an, info, ahead = _prepare(_cloud_file(tmp_path), 1.0, None, None, lambda _: None)
+    assert info["kind"] == "cloud" and ahead is not None and an.cut_ahead == ahead.result
+    mask, normals = ahead.result()
+    here = find_cut(an.tri, an.dual)
+    assert here is not None and mask.any() and np.array_equal(mask, here[0]) and np.array_equal(normals, here[1])
+
+
+def test_a_cloud_that_fails_to_analyse_leaves_no_helper(tmp_path: Path, monkeypatch) -> None:
+    import multiprocessing as mp
+
+    from printprep.errors import InputError
+    from printprep.view import explorer as ex
+
+    def failing(an: object) -> None:
+        raise InputError("the spectrum failed")
+
+    monkeypatch.setattr(ex, "_marks", failing)
+    with pytest.raises(InputError):
+        ex._prepare(_cloud_file(tmp_path), 1.0, None, None, lambda _: None)
+    assert not [p for p in mp.active_children() if p.name == "printprep-view-cut"]

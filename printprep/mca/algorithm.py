@@ -36,7 +36,7 @@ from printprep.io.clouds import merge_duplicates
 from printprep.mca.alpha import Spectrum, auto_alpha, compared_alphas, resolve_alpha, rule_of, spectrum
 from printprep.mca.boundary import boundary_facets, boundary_normals, boundary_normals_after, compact, written_points
 from printprep.mca.creases import creases, fill_behind
-from printprep.mca.delaunay import ensure_normals, measure, plane_frame, triangulate
+from printprep.mca.delaunay import Triangulation, ensure_normals, measure, plane_frame, triangulate
 from printprep.mca.facet_graph import Dual, dual_graph
 from printprep.mca.fidelity import explain_open_scan, fidelity
 from printprep.mca.manifold_repair import VertexStar, join_points, make_manifold
@@ -152,6 +152,7 @@ def analyse(
     meanwhile: Callable[[], object] | None = None,
     carving: bool = True,
     alpha: str | float = "auto",
+    triangulated: Callable[[Triangulation, Dual], object] | None = None,
 ) -> Analysis:
     """Planarity, Delaunay, circumradii and the alpha spectrum of a cloud (n, 3).
 
@@ -161,7 +162,9 @@ def analyse(
     measures the simplices and builds ``Analysis.gap`` and ``sides``; otherwise the passages
     are found when first carved. ``alpha``: the rule ``extract`` will be given; the passages are
     found for the alphas it compares only (auto's: AUTO_ESCAPE; a number: itself), and for
-    every alpha when another is carved later."""
+    every alpha when another is carved later. ``triangulated(tri, dual)`` is called as soon as the facet graph
+    is built and the simplices measured, before the spectrum (``printprep view`` forks its minimum cut's helper
+    there)."""
     say = progress or (lambda _: None)
     points = np.ascontiguousarray(points, dtype=np.float64)
     if not np.isfinite(points).all():
@@ -177,6 +180,9 @@ def analyse(
     with _timed(timings, "radii"):  # step 2, the circumradii; step 3, the spectrum
         say("circumradii and the alpha spectrum")
         dual = dual_graph(tri)  # on both cores
+        if triangulated is not None:
+            measure(tri)  # (what the caller gets is measured: beside the tree below, otherwise)
+            triangulated(tri, dual)
 
         def escape() -> None:
             if carving:
@@ -333,9 +339,12 @@ def _faithful(fidelity: dict[str, Any]) -> bool:
 
 
 def _planes_hold(an: Analysis) -> bool:
+    return _planes_hold_in(an.tri)
+
+
+def _planes_hold_in(tri: Triangulation) -> bool:
     """Whether the cloud's neighbourhoods are mostly flat enough for its normals to be oriented and voted with
     (SEAL_ROUGHNESS: looser than the creases' planes, which locate a surface rather than a side)."""
-    tri = an.tri
     if tri.dim != 3:
         return False
     ensure_normals(tri)
@@ -375,13 +384,11 @@ def _leaks(an: Analysis, alpha: float) -> bool:
     return bool(size[carve(an.dual, alpha)].sum() < (1 - PLATEAU_TOLERANCE) * size[carve(an.dual, an.sealing_alpha)].sum())
 
 
-def find_cut(an: Analysis) -> bool:
-    """Find the minimum cut's solid (``Analysis.cut``) of a cloud whose tangent planes hold, ahead of an alpha
-    where the carving leaks (its solid is the cut's): ``printprep view`` finds it while the page is idle.
-    Whether there is one."""
-    if an.tri.dim == 3 and _planes_hold(an):
-        _cut(an)
-    return an.cut is not None
+def find_cut(tri: Triangulation, dual: Dual) -> tuple[np.ndarray, np.ndarray] | None:
+    """The minimum cut's solid and its oriented normals (``Analysis.cut``) of a cloud whose tangent planes hold, or
+    None: ``printprep view`` finds it in a helper process from the moment the cloud is triangulated, ahead of an
+    alpha where the carving leaks (its solid is the cut's)."""
+    return _minimum_cut(tri, dual, VertexStar(tri)) if _planes_hold_in(tri) else None
 
 
 def _cut(an: Analysis) -> tuple[np.ndarray, np.ndarray]:
@@ -392,10 +399,16 @@ def _cut(an: Analysis) -> tuple[np.ndarray, np.ndarray]:
         an.cut = ahead()
     if an.cut is None:
         an.star = VertexStar(an.tri) if an.star is None else an.star
-        # the graph's terms on the other core while the normals are oriented (torus, 50k points: 3.3 -> 2.4 s)
-        terms, oriented = beside(functools.partial(cut_terms, an.tri, an.dual, an.star), functools.partial(oriented_normals, an.tri))
-        an.cut = join_points(an.tri, cut_solid(an.tri, terms, oriented), an.star), oriented
+        an.cut = _minimum_cut(an.tri, an.dual, an.star)
     return an.cut
+
+
+def _minimum_cut(tri: Triangulation, dual: Dual, star: VertexStar) -> tuple[np.ndarray, np.ndarray]:
+    # the graph's terms beside the normals' orienting: the two are bound by memory, not by the interpreter, and
+    # together took as long as one after the other (a 50k-point torus: 1.1-1.3 s against 0.6-0.8 s each alone;
+    # in two processes, the same)
+    terms, oriented = beside(functools.partial(cut_terms, tri, dual, star), functools.partial(oriented_normals, tri))
+    return join_points(tri, cut_solid(tri, terms, oriented), star), oriented
 
 
 def _solid(
@@ -597,7 +610,8 @@ def _measures(tri: Any, carving: bool) -> tuple[Spectrum, np.ndarray | None, tup
     """What ``analyse`` computes beside the spanning tree (on the other core, and on both where the
     tree waits for memory): the measures, the spectrum, and for carving in 3D ``_ahead``'s. At 270k
     points 0.84 s against the tree's 1.35 s; confined to one core, 1.41 s against 1.2 s."""
-    measure(tri)
+    if tri.measures is None:
+        measure(tri)
     gap, sides = _ahead(tri) if carving and tri.dim == 3 else (None, None)
     return spectrum(tri), gap, sides
 

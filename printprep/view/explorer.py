@@ -347,10 +347,8 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
             continue
         try:
             if request[0] == "prepare":
-                analysis, info = _prepare(source, factor, max_points, voxel, say)
+                analysis, info, ahead = _prepare(source, factor, max_points, voxel, say)
                 conn.send(("done", info))
-                if analysis is not None:
-                    ahead = _CutAhead(analysis)
             else:
                 conn.send(("done", _mesh(analysis, source, factor, request[1], request[2], say, show, tell, moved_on)))
         except PrintprepError as exc:
@@ -365,23 +363,34 @@ def _engine(conn: Any, source: Path, factor: float, max_points: int | None, voxe
 
 
 class _CutAhead:
-    """The minimum cut (the solid of every alpha where the carving leaks) found in a helper process, forked once
-    the cloud is triangulated, on the other core while the engine meshes the first alpha: a move below the sealing
-    alpha then waits only for what is left of it (``Analysis.cut_ahead``), not for all of it (the torus at 50k
-    points: 3.3 s). It shares the triangulation by the fork; it sends the cut back, or None (no cut applies to the
-    cloud, or it failed: the engine then finds it itself when asked, and reports the failure)."""
+    """The minimum cut (the solid of every alpha where the carving leaks) found in a helper process, forked as
+    soon as the cloud's facet graph is built (``analyse``'s ``triangulated``), on the other core while the
+    engine finds the spectrum and meshes the first alpha: a move below the sealing alpha then waits only for
+    what is left of it (``Analysis.cut_ahead``), not for all of it. It shares the triangulation by the fork; it
+    sends the cut back, or None (no cut applies to the cloud, or it failed: the engine then finds it itself when
+    asked, and reports the failure)."""
 
-    def __init__(self, an: Any) -> None:
+    def __init__(self, tri: Any, dual: Any) -> None:
         import multiprocessing as mp
 
         ctx = mp.get_context("fork")
         self.conn, child = ctx.Pipe(duplex=False)
-        self._proc = ctx.Process(target=_cut_child, args=(child, an), name="printprep-view-cut", daemon=True)
+        self._proc = ctx.Process(target=_cut_child, args=(child, tri, dual), name="printprep-view-cut", daemon=True)
         self._proc.start()
         child.close()
         self.collected = False
         self._cut: Any = None
+
+    def attach(self, an: Any) -> None:
+        """``an``'s cut is this one: ``extract`` waits for it when it needs it."""
         an.cut_ahead = self.result
+
+    def stop(self) -> None:
+        """The cloud failed to analyse: the helper goes, its cut unused."""
+        self._proc.terminate()
+        self._proc.join()
+        self.conn.close()
+        self.collected = True
 
     def result(self) -> Any:
         """The cut (waiting for it) or None."""
@@ -405,7 +414,7 @@ class _CutAhead:
             self.result()
 
 
-def _cut_child(conn: Any, an: Any) -> None:
+def _cut_child(conn: Any, tri: Any, dual: Any) -> None:
     import signal
 
     from printprep.backend import die_with_parent
@@ -414,13 +423,13 @@ def _cut_child(conn: Any, an: Any) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
     try:
-        conn.send(an.cut if find_cut(an) else None)
+        conn.send(find_cut(tri, dual))
     except Exception:  # noqa: BLE001 - the engine finds the cut itself when asked, and reports why it failed
         conn.send(None)
     conn.close()
 
 
-def _prepare(source: Path, factor: float, max_points: int | None, voxel: float | None, say: Any) -> tuple[Any, dict[str, Any]]:
+def _prepare(source: Path, factor: float, max_points: int | None, voxel: float | None, say: Any) -> tuple[Any, dict[str, Any], _CutAhead | None]:
     from printprep.io import read_input
     from printprep.mca import analyse, prepare_points
 
@@ -429,13 +438,24 @@ def _prepare(source: Path, factor: float, max_points: int | None, voxel: float |
     if mesh is not None:
         say("checking the mesh")
         part = Mesh(mesh.vertices * factor, mesh.faces, mesh.name)
-        return None, {"kind": "mesh", "part": part, "figures": _figures(part, None, factor)}
+        return None, {"kind": "mesh", "part": part, "figures": _figures(part, None, factor)}, None
     assert cloud is not None
     points, _ = prepare_points(cloud.points, max_points=max_points, voxel=voxel)
-    an = analyse(points, progress=say, carving=True, alpha="auto")
+    helpers: list[_CutAhead] = []
+    try:
+        an = analyse(points, progress=say, carving=True, alpha="auto",
+                     triangulated=lambda tri, dual: helpers.append(_CutAhead(tri, dual)) if tri.dim == 3 else None)
+        marks = _marks(an)
+    except BaseException:
+        for helper in helpers:
+            helper.stop()
+        raise
+    ahead = helpers[0] if helpers else None
+    if ahead is not None:
+        ahead.attach(an)
     spec = an.spec
-    return an, {"kind": "cloud", "points": an.points, "n_points": len(an.points), "planar": bool(an.planar), "marks": _marks(an),
-                "spectrum": {"min": spec.min, "median": spec.median, "max": spec.max}}
+    return an, {"kind": "cloud", "points": an.points, "n_points": len(an.points), "planar": bool(an.planar), "marks": marks,
+                "spectrum": {"min": spec.min, "median": spec.median, "max": spec.max}}, ahead
 
 
 def _marks(an: Any) -> dict[str, Any]:
