@@ -77,6 +77,11 @@ def _preload(library: str) -> None:
         from igl.copyleft import cgal  # noqa: F401
     elif library == "Gmsh":
         import gmsh  # noqa: F401
+    elif library == "matplotlib":
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
 
 
 def die_with_parent() -> None:

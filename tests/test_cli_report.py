@@ -278,3 +278,33 @@ def test_deviation_of_no_points_is_empty() -> None:
     box = trimesh.creation.box(extents=(10, 10, 10))
     d = point_mesh_distance(Mesh(box.vertices, np.asarray(box.faces), "box"), np.zeros((0, 3)))
     assert d.shape == (0,)
+
+
+def test_the_figures_drawn_in_two_processes_are_the_ones_one_draws(monkeypatch) -> None:
+    """``render_figures`` draws half of the figures in a forked child: the same PNGs, in the order asked, as
+    drawn one after the other here; and where the child fails, this process draws them."""
+    from printprep.errors import BackendError
+    from printprep.mesh import Mesh
+    from printprep.profiles import load_profile
+    from printprep.report import pictures
+
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=20.0)  # 20,480 faces
+    mesh = Mesh(np.asarray(sphere.vertices), np.asarray(sphere.faces), "sphere")
+    assert len(mesh.faces) > pictures.SPLIT_FACES
+    values = np.linspace(0.0, 1.0, len(mesh.faces))
+    figures = {"views": {"title": "a sphere"}, "overhang": {"face_values": values, "cmap": "coolwarm", "vmin": 0, "vmax": 1},
+               "thickness": {"face_values": values[::-1].copy(), "cmap": "RdYlGn"}}
+    profile = load_profile("generic-fff")
+    one = pictures._draw(mesh, profile, figures)
+    two = pictures.render_figures(mesh, profile, figures)
+    assert list(two) == list(figures) and two == one and len(set(one.values())) == 3
+
+    class Failing:
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            pass
+
+        def result(self) -> object:
+            raise BackendError("drawing the pictures crashed inside matplotlib (signal SIGKILL)")
+
+    monkeypatch.setattr(pictures.backend, "Pending", Failing)
+    assert pictures.render_figures(mesh, profile, figures) == one

@@ -21,7 +21,7 @@ from printprep.jsonio import dumps
 from printprep.mesh import Mesh
 from printprep.printer import THICKNESS_FACES
 from printprep.report.html import render_html
-from printprep.report.pictures import picture_mesh, render_views
+from printprep.report.pictures import picture_mesh, render_figures
 
 __all__ = ["Analyses", "analyse_part", "build_report", "write_report", "reference_points", "REPORT_SCHEMA", "EXPLAIN"]
 
@@ -254,18 +254,18 @@ def _viewer(result: JobResult, pic: Mesh, faces: tuple[np.ndarray, np.ndarray | 
 def _pictures(result: JobResult, pic: Any, faces: tuple[np.ndarray, np.ndarray | None], dev: dict[str, Any] | None) -> dict[str, bytes]:
     prof, mesh = result.job.profile, result.mesh
     centroids = pic.vertices[pic.faces].mean(axis=1)
-    out = {"views": render_views(pic, profile=prof, title=f"{mesh.name} on {prof.name}")}
+    figures: dict[str, dict[str, Any]] = {"views": {"title": f"{mesh.name} on {prof.name}"}}
     over_faces, walls = faces
-    out["overhang"] = render_views(pic, profile=prof, face_values=over_faces, cmap="coolwarm", vmin=0, vmax=1,
-                                   label=f"needs support (> {prof.overhang_angle_deg:g} deg)", title="overhangs (red)")
+    figures["overhang"] = {"face_values": over_faces, "cmap": "coolwarm", "vmin": 0, "vmax": 1,
+                           "label": f"needs support (> {prof.overhang_angle_deg:g} deg)", "title": "overhangs (red)"}
     if walls is not None:
-        out["thickness"] = render_views(pic, profile=prof, face_values=walls, cmap="RdYlGn", vmin=0, vmax=2 * prof.min_wall_mm,
-                                        label="wall thickness (mm)", title=f"wall thickness (red: under {prof.min_wall_mm:g} mm)")
+        figures["thickness"] = {"face_values": walls, "cmap": "RdYlGn", "vmin": 0, "vmax": 2 * prof.min_wall_mm,
+                                "label": "wall thickness (mm)", "title": f"wall thickness (red: under {prof.min_wall_mm:g} mm)"}
     if dev is not None:
         values = _face_values_from_points(centroids, dev["points"], dev["distance_mm"])
-        out["deviation"] = render_views(pic, profile=prof, face_values=values, cmap="magma_r", vmin=0,
-                                        vmax=max(dev["p95_mm"], 1e-9), label="distance to scan (mm)", title="deviation from the scan")
-    return out
+        figures["deviation"] = {"face_values": values, "cmap": "magma_r", "vmin": 0, "vmax": max(dev["p95_mm"], 1e-9),
+                                "label": "distance to scan (mm)", "title": "deviation from the scan"}
+    return render_figures(pic, prof, figures)
 
 
 def write_report(result: JobResult, html_path: Path, *, pictures: bool = True, analyses: Analyses | None = None) -> list[Path]:
