@@ -80,11 +80,11 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = True) -> dict:
+def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = True, smooth: bool | None = None) -> dict:
     """printprep's whole job on one input, as `printprep run` does it (runs in a child process):
-    load, MCA with the Delaunay ``engine``, validation (PyMeshLab's checks in their child while
-    the report's analyses run here), repair where needed, simplification (unless not ``simplify``), binary STL +
-    JSON sidecar, the report."""
+    load, smoothing where the cloud reads as noisy (``smooth`` None, as `run` decides; False: never), MCA with
+    the Delaunay ``engine``, validation (PyMeshLab's checks in their child while the report's analyses run
+    here), repair where needed, simplification (unless not ``simplify``), binary STL + JSON sidecar, the report."""
     import os
 
     os.environ["PRINTPREP_DELAUNAY"] = engine
@@ -98,7 +98,7 @@ def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = T
     out = RESULTS / "run"
     out.mkdir(parents=True, exist_ok=True)
     job = Job(input=Path(path), profile=load_profile("generic-fff"), out_dir=out, scale_to_fit=True, pictures=pictures,
-              formats=("stl-binary",), simplify=simplify)
+              formats=("stl-binary",), simplify=simplify, smooth=smooth)
     s = time.perf_counter()
     result = run_job(job)
     wall = time.perf_counter() - s
@@ -147,7 +147,7 @@ def one_open3d(path: str, alpha_multiple: float) -> dict:
 def one_pictures(n_faces: int) -> dict:
     """Report pictures of a mesh with about n_faces faces (a torus grid)."""
     from printprep.mesh import Mesh
-    from printprep.report.pictures import picture_mesh, render_views
+    from printprep.report.pictures import picture_mesh, render_figures
 
     k = int(np.sqrt(n_faces / 2))
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, k, endpoint=False), np.linspace(0, 2 * np.pi, k, endpoint=False), indexing="ij")
@@ -158,8 +158,8 @@ def one_pictures(n_faces: int) -> dict:
     mesh = Mesh(verts, faces)
     s = time.perf_counter()
     pic = picture_mesh(mesh)
-    for _ in range(4):  # views, overhang, thickness, deviation
-        render_views(pic, face_values=None)
+    shade = np.linspace(0.0, 1.0, len(pic.faces))
+    render_figures(pic, None, {"views": {}, **{name: {"face_values": shade} for name in ("overhang", "thickness", "deviation")}})
     return {"faces": len(faces), "pictures_s": time.perf_counter() - s}
 
 
@@ -181,11 +181,14 @@ def main() -> None:
     ap.add_argument("--engines", nargs="*", default=["hxt", "qhull", "tetgen"], choices=["hxt", "qhull", "tetgen"],
                     help="Delaunay programs (HXT where Gmsh loads, TetGen where MeshPy is installed)")
     ap.add_argument("--every-face", action="store_true", help="also time `run --no-simplify`, before each default run")
+    ap.add_argument("--bare-job", action="store_true",
+                    help="also time `run --no-smooth --no-simplify` (the MCA of the raw points, the checks, export, the report)")
     ap.add_argument("--child", nargs="+")
     args = ap.parse_args()
     if args.child:
         kind, *rest = args.child
-        fn = {"run": lambda p, pic, engine, simp="1": one_run(p, pic == "1", engine, simp == "1"), "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
+        fn = {"run": lambda p, pic, engine, simp="1", smooth="auto": one_run(p, pic == "1", engine, simp == "1", None if smooth == "auto" else False),
+              "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
               "pictures": lambda n: one_pictures(int(n))}[kind]
         print(json.dumps(fn(*rest)))
         return
@@ -215,6 +218,8 @@ def main() -> None:
             if args.every_face:
                 runs[f"{engine}, --no-simplify"] = child("run", str(path), "1" if args.run_pictures else "0", engine, "0")
             runs[engine] = child("run", str(path), "1" if args.run_pictures else "0", engine)
+            if args.bare_job:
+                runs[f"{engine}, --no-smooth --no-simplify"] = child("run", str(path), "1" if args.run_pictures else "0", engine, "0", "0")
         row = {"input": label, "qhull": q, "run": runs.get("qhull"), "runs": runs}
         if has_o3d:
             row["open3d"] = child("open3d", str(path), "5")
