@@ -122,7 +122,7 @@ def simplify(
         "deviation_max": moved["max"],
         "within_tolerance": tolerance is None or moved["max"] <= tolerance,
         "deviation_mean": moved["mean"],
-        "volume_change": out.volume / solid.volume() - 1.0 if solid.volume() else 0.0,  # (manifold3d's: 0.3 s less at 433k faces)
+        "volume_change": out.volume / solid.volume() - 1.0 if solid.volume() else 0.0,  # (manifold3d's: 0.24 s less at 433k faces)
     }
 
 

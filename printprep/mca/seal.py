@@ -198,7 +198,7 @@ def _front_and_behind(tri: Triangulation, normals: np.ndarray, star: VertexStar)
     lengths = np.diff(star.ptr)
     owner = np.repeat(np.arange(n), lengths)  # (the star lists each point's tetrahedra together, points in order)
     tets = star.order
-    along = _by_chunks(_along_block, np.arange(len(tets)), tri, normals, owner, tets)  # in blocks: 0.40 -> 0.13 s at 50k points
+    along = _by_chunks(_along_block, np.arange(len(tets)), tri, normals, owner, tets)  # in blocks: no (4t, 3) temporaries
     starts = star.ptr[:-1][lengths > 0]
     # the first tetrahedron of largest (smallest) ``along`` in each point's run: two lexsorts took 2.9 s at 50k points
     return tets[_first_at(along, owner, np.maximum.reduceat(along, starts))], tets[_first_at(along, owner, np.minimum.reduceat(along, starts))]

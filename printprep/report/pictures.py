@@ -178,7 +178,7 @@ def render_views(
 def render_figures(mesh: Mesh, profile: Any, figures: dict[str, dict[str, Any]]) -> dict[str, bytes]:
     """Each figure (name -> ``render_views``' options) as a PNG. Drawing is bound by the processor, not by memory:
     above SPLIT_FACES faces the second half of the figures is drawn in a forked child while this process draws
-    the first (a 40k-face picture mesh, four figures: 2.9 -> 1.6 s). Where the child fails, this process draws
+    the first (a 40k-face picture mesh, four figures: 2.1-2.6 -> 1.3-1.6 s). Where the child fails, this process draws
     its figures too: a picture must not fail the job."""
     names = list(figures)
     later = names[(len(names) + 1) // 2 :] if len(mesh.faces) > SPLIT_FACES and len(names) > 1 else []
