@@ -260,7 +260,7 @@ def extract(
             sealing = seal and an.tri.dim == 3
         else:
             leaks = rule_name != "auto" and _leaks(an, value)
-            sealing = (leaks and _planes_hold(an)) or _seals(an, value, rule_name)
+            sealing = (leaks and _planes_hold(an.tri)) or _seals(an, value, rule_name)
     built = _build(an, value, rule_name, solid_rule, sealing, proposed, hole_threshold, region_threshold, thickness, name, timings, say,
                    leaks=leaks)
     if seal is None and "fidelity" in built[3] and not (leaks and sealing):  # a leaking carve is a crust: the cut stands
@@ -276,7 +276,7 @@ def extract(
             other = _build(an, value, rule_name, solid_rule, False, proposed, hole_threshold, region_threshold, thickness, name, timings, say)
             if _fidelity_key(other) <= _fidelity_key(built):
                 built = other
-        elif not _faithful(built[3]["fidelity"]) and _planes_hold(an):
+        elif not _faithful(built[3]["fidelity"]) and _planes_hold(an.tri):
             other = _build(an, value, rule_name, solid_rule, True, None, hole_threshold, region_threshold, thickness, name, timings, say)
             if _fidelity_key(other) < _fidelity_key(built):
                 built = other
@@ -338,11 +338,7 @@ def _faithful(fidelity: dict[str, Any]) -> bool:
     return bool(fidelity["points_off"] <= FIDELITY_MAX_SHARE * fidelity["points"])
 
 
-def _planes_hold(an: Analysis) -> bool:
-    return _planes_hold_in(an.tri)
-
-
-def _planes_hold_in(tri: Triangulation) -> bool:
+def _planes_hold(tri: Triangulation) -> bool:
     """Whether the cloud's neighbourhoods are mostly flat enough for its normals to be oriented and voted with
     (SEAL_ROUGHNESS: looser than the creases' planes, which locate a surface rather than a side)."""
     if tri.dim != 3:
@@ -365,7 +361,7 @@ def _choose_alpha(an: Analysis, rule: str | float, solid_rule: bool) -> tuple[fl
 def _seals(an: Analysis, alpha: float, rule_name: str) -> bool:
     """Whether the auto rule seals by a minimum cut: a 3D cloud that carving sealed only above DENSE_MULTIPLE
     spacings (unscanned openings) and whose neighbourhoods are mostly flat (its tangent planes hold)."""
-    return rule_name == "auto" and an.tri.dim == 3 and not _dense(an, alpha) and _planes_hold(an)
+    return rule_name == "auto" and an.tri.dim == 3 and not _dense(an, alpha) and _planes_hold(an.tri)
 
 
 def _leaks(an: Analysis, alpha: float) -> bool:
@@ -388,7 +384,7 @@ def find_cut(tri: Triangulation, dual: Dual) -> tuple[np.ndarray, np.ndarray] | 
     """The minimum cut's solid and its oriented normals (``Analysis.cut``) of a cloud whose tangent planes hold, or
     None: ``printprep view`` finds it in a helper process from the moment the cloud is triangulated, ahead of an
     alpha where the carving leaks (its solid is the cut's)."""
-    return _minimum_cut(tri, dual, VertexStar(tri)) if _planes_hold_in(tri) else None
+    return _minimum_cut(tri, dual, VertexStar(tri)) if _planes_hold(tri) else None
 
 
 def _cut(an: Analysis) -> tuple[np.ndarray, np.ndarray]:
