@@ -76,12 +76,16 @@ def _fit(
     then weigh every neighbour by its residual from that one, exp(-(residual / (SMOOTH_RESIDUAL x its spread))^2),
     and fit again: a wall's other side within reach lies far off the nearest points' quadric and drops out."""
     u, v = _frames(normal)
-    q = around - centre[:, None, :]
-    x, y, z = (np.einsum("nkj,nj->nk", q, axis) for axis in (u, v, normal))
-    basis = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=2)
+    xyz = np.matmul(around - centre[:, None, :], np.stack([u, v, normal], axis=2))
+    x, y, z = xyz[..., 0], xyz[..., 1], np.ascontiguousarray(xyz[..., 2])
+    basis = np.empty((len(x), 6, x.shape[1]))  # (m, 6, k): each monomial contiguous along the neighbours
+    np.multiply(x, x, out=basis[:, 0])
+    np.multiply(x, y, out=basis[:, 1])
+    np.multiply(y, y, out=basis[:, 2])
+    basis[:, 3], basis[:, 4], basis[:, 5] = x, y, 1.0
     if nearest is not None:
-        coef, spread = _solve(basis[:, :nearest], z[:, :nearest], weight[:, :nearest])
-        residual = z - np.matmul(basis, coef[..., None])[..., 0]
+        coef, spread = _solve(basis[:, :, :nearest], z[:, :nearest], weight[:, :nearest])
+        residual = z - np.matmul(coef[:, None, :], basis)[:, 0]
         with np.errstate(over="ignore"):  # (a point whose nearest fit exactly: its far residuals weigh 0)
             weight = weight * np.exp(-((residual / (SMOOTH_RESIDUAL * np.maximum(spread, 1e-300)[:, None])) ** 2))
     coef, spread = _solve(basis, z, weight)
@@ -89,27 +93,37 @@ def _fit(
 
 
 def _solve(basis: np.ndarray, z: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(the weighted least-squares quadric's coefficients, its weighted residual spread)."""
-    weighted = basis * weight[..., None]
-    gram = np.matmul(weighted.transpose(0, 2, 1), basis) + 1e-12 * np.eye(6)
-    coef = np.linalg.solve(gram, np.matmul(weighted.transpose(0, 2, 1), z[..., None]))[..., 0]
-    residual = z - np.matmul(basis, coef[..., None])[..., 0]
+    """(the weighted least-squares quadric's coefficients, its weighted residual spread) for the monomials
+    ``basis`` (m, 6, k) at the heights ``z`` (m, k). The weighted sum of squared residuals is sum(w z^2) - coef . rhs
+    at the solution, so the residuals themselves are never formed."""
+    weighted = basis * weight[:, None, :]
+    gram = np.matmul(weighted, basis.transpose(0, 2, 1)) + 1e-12 * np.eye(6)
+    rhs = np.matmul(weighted, z[..., None])
+    coef = np.linalg.solve(gram, rhs)[..., 0]
+    squares = np.maximum((weight * z * z).sum(axis=1) - np.einsum("ni,ni->n", coef, rhs[..., 0]), 0.0)
     dof = np.maximum(weight.sum(axis=1) - 6.0, 1.0)
-    return coef, np.sqrt((weight * residual**2).sum(axis=1) / dof)
+    return coef, np.sqrt(squares / dof)
 
 
 def smooth_points(
-    points: np.ndarray, *, neighbours: int = SMOOTH_NEIGHBOURS, angle: float = SMOOTH_ANGLE, progress: Any = None
+    points: np.ndarray,
+    *,
+    neighbours: int = SMOOTH_NEIGHBOURS,
+    angle: float = SMOOTH_ANGLE,
+    progress: Any = None,
+    tree: cKDTree | None = None,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """(the points moved onto their fitted surfaces, what was done: the noise measured and how far points moved,
-    in the cloud's units). Block by block, two blocks at a time (NumPy releases the GIL)."""
+    in the cloud's units). Block by block, two blocks at a time (NumPy releases the GIL), in the leaf order of
+    ``tree`` (a k-d tree of ``points``; built here when None): see ``_spatial_tree``."""
     n = len(points)
     k = min(neighbours, n)
     kn = min(NORMAL_NEIGHBOURS, k)
     centre = points.mean(axis=0)
-    p = np.asarray(points, float) - centre
     if progress:
         progress(f"smoothing {n} points: neighbours")
+    order = (_spatial_tree(points) if tree is None else tree).indices
+    p = np.asarray(points, float)[order] - centre
     tree = cKDTree(p, balanced_tree=False, compact_nodes=False)
     near = tree.query(p, k=k, workers=-1)[1].astype(np.int32)
     del tree
@@ -151,14 +165,25 @@ def smooth_points(
         "moved_p99": float(np.percentile(moved, 99)),
         "moved_max": float(moved.max()),
     }
-    return p + shift[:, None] * filtered + centre, info
+    out = np.empty_like(p)
+    out[order] = p + shift[:, None] * filtered + centre
+    return out, info
 
 
-def measured_noise(points: np.ndarray, sample: int = 20_000, seed: int = 0) -> float:
-    """The cloud's noise in its units, as ``smooth_points`` measures it, from a sample of its points."""
+def _spatial_tree(points: np.ndarray) -> cKDTree:
+    """A k-d tree of the points, quick to build. ``smooth_points`` works in its leaf order (``.indices``), where
+    neighbours in space are neighbours in memory: every step gathers each point's neighbours, and on a cloud in
+    random order (a uniform sample; merged scans) each gather misses the cache. The 270k noisy torus's neighbour
+    query and gathers took 1.5-2.5 x as long in the sample's order, the whole smoothing 1.4-1.9 x."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+def measured_noise(points: np.ndarray, sample: int = 20_000, seed: int = 0, tree: cKDTree | None = None) -> float:
+    """The cloud's noise in its units, as ``smooth_points`` measures it, from a sample of its points (``tree``:
+    a k-d tree of them, built here when None)."""
     n = len(points)
     pick = np.random.default_rng(seed).choice(n, min(sample, n), replace=False)
-    tree = cKDTree(points)
+    tree = cKDTree(points) if tree is None else tree
     k = min(NORMAL_NEIGHBOURS, n)
     _, nb = tree.query(points[pick], k=k, workers=-1)
     normal = _pca_normals(points[nb])
@@ -173,8 +198,9 @@ def smoothed(points: np.ndarray, smooth: bool | None, progress: Any = None) -> t
         return points, {"done": False, "asked": smooth}
     if smooth is None and len(points) < SMOOTH_MIN_POINTS:
         return points, {"done": False, "asked": None, "why": f"{len(points)} points: too sparse to tell noise from shape"}
-    spacing = median_spacing(points)
-    noise = measured_noise(points)
+    tree = _spatial_tree(points)
+    spacing = median_spacing(points, tree)
+    noise = measured_noise(points, tree=tree)
     if smooth is None and noise <= NOISY * spacing:
         return points, {
             "done": False,
@@ -183,5 +209,5 @@ def smoothed(points: np.ndarray, smooth: bool | None, progress: Any = None) -> t
             "spacing": spacing,
             "why": f"noise {noise / spacing:.3f} spacings: clean",
         }
-    out, info = smooth_points(points, progress=progress)
+    out, info = smooth_points(points, progress=progress, tree=tree)
     return out, {"done": True, "asked": smooth, "spacing": spacing, "noise_sampled": noise, **info}
