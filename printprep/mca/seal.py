@@ -198,16 +198,24 @@ def _front_and_behind(tri: Triangulation, normals: np.ndarray, star: VertexStar)
     lengths = np.diff(star.ptr)
     owner = np.repeat(np.arange(n), lengths)  # (the star lists each point's tetrahedra together, points in order)
     tets = star.order
-    along = _by_chunks(_along_block, np.arange(len(tets)), tri, normals, owner, tets)  # in blocks: no (4t, 3) temporaries
+    # each centroid once, not once per vertex: the star's (4t, 4, 3) gather made this 0.6 s of a 50k torus's 1.0 s cut terms
+    centroid = _by_chunks(_centroid_block, np.arange(tri.n_simplices), tri)
+    along = _by_chunks(_along_block, np.arange(len(tets)), tri, centroid, normals, owner, tets)  # in blocks: no (4t, 3) temporaries
     starts = star.ptr[:-1][lengths > 0]
     # the first tetrahedron of largest (smallest) ``along`` in each point's run: two lexsorts took 2.9 s at 50k points
     return tets[_first_at(along, owner, np.maximum.reduceat(along, starts))], tets[_first_at(along, owner, np.minimum.reduceat(along, starts))]
 
 
-def _along_block(tri: Triangulation, normals: np.ndarray, owner: np.ndarray, tets: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def _centroid_block(tri: Triangulation, rows: np.ndarray) -> np.ndarray:
+    return tri.coords[tri.simplices[rows]].mean(axis=1)  # type: ignore[no-any-return]
+
+
+def _along_block(
+    tri: Triangulation, centroid: np.ndarray, normals: np.ndarray, owner: np.ndarray, tets: np.ndarray, rows: np.ndarray
+) -> np.ndarray:
     """For the star's entries ``rows``: the direction from the point to its tetrahedron's centroid, along its normal."""
     t, p = tets[rows], owner[rows]
-    direction = tri.coords[tri.simplices[t]].mean(axis=1) - tri.coords[p]
+    direction = centroid[t] - tri.coords[p]
     direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-300)
     return np.where(tri.flat[t], 0.0, np.einsum("ij,ij->i", direction, normals[p]))
 
