@@ -4,7 +4,7 @@
     .venv/bin/python benchmarks/smoothing.py --shapes spot --sizes 1000000 --noise 0.0002
 
 Each shape (Spot and the 20 mm cube from tests/data, a torus, a plate 60 x 40 x 0.8 mm, the Stanford
-bunny from ../shared/data when it is there; ``spot-smooth``, on request, is Spot's mesh Loop-subdivided twice, the
+bunny and trimesh's angle block (a machined part: flat faces, sharp edges) from ../shared/data when they are there; ``spot-smooth``, on request, is Spot's mesh Loop-subdivided twice, the
 smooth surface its facets stand for) is sampled uniformly (seed 1) with Gaussian noise of sigma = NOISE x the bounding-box
 diagonal, meshed by the MCA with the defaults as it is (`raw`) and after ``smooth_points`` (`smooth`), and
 scored against the true surface: area (output / truth), the mean distance from 20k samples of the output to
@@ -38,7 +38,7 @@ def truth_mesh(shape: str):  # noqa: ANN201
     if shape == "spot-smooth":  # the smooth surface Spot's 5,856 facets stand for: Loop-subdivided twice (93,696 faces)
         return truth_mesh("spot").subdivide_loop(iterations=2)
     path = {"spot": ROOT / "tests/data/meshes/c3d_spot.obj", "cube": ROOT / "tests/data/meshes/trimesh_20mm-xyz-cube.stl",
-            "bunny": SHARED / "c3d_stanford-bunny.obj"}[shape]
+            "bunny": SHARED / "c3d_stanford-bunny.obj", "angle": SHARED / "trimesh_angle_block.STL"}[shape]
     tm = read_mesh(path)[0].to_trimesh()
     return tm.apply_scale(100.0 / tm.scale) if shape != "cube" else tm
 
@@ -81,7 +81,7 @@ def row(shape: str, n: int, noise: float) -> list[dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--shapes", nargs="*", default=["spot", "cube", "torus", "plate", "bunny"])
+    ap.add_argument("--shapes", nargs="*", default=["spot", "cube", "torus", "plate", "bunny", "angle"])
     ap.add_argument("--sizes", nargs="*", type=int, default=[100_000, 270_000])
     ap.add_argument("--noise", nargs="*", type=float, default=[0.0002, 0.0005])
     ap.add_argument("--jobs", type=int, default=1)

@@ -72,6 +72,30 @@ def test_smoothing_keeps_a_thin_wall(monkeypatch) -> None:
     assert kept < 0.8 * off(pts) and pulled > 3 * kept, (kept, pulled, off(pts))
 
 
+def test_flat_faces_take_the_plane_and_curved_ones_the_quadric() -> None:
+    """On the box's faces the curvature terms fit only noise: the plane takes out more of it. On the sphere
+    they are significant everywhere, and the quadric stays."""
+    pts, box = _box(60_000, noise=0.01)
+    on_face = (np.abs(pts) > 9.5).sum(axis=1) == 1  # away from the edges
+    plane, info = smooth_points(pts)
+    quadric, none = smooth_points(pts, plane_test=None)
+    assert info["points_on_planes"] > 0.7 * len(pts) and none["points_on_planes"] == 0  # all but a band along the edges
+    assert np.abs(np.abs(plane[on_face]).max(axis=1) - 10.0).mean() < 0.8 * np.abs(np.abs(quadric[on_face]).max(axis=1) - 10.0).mean()
+    ball = _sphere(30_000, noise=0.02)
+    kept, info = smooth_points(ball)
+    assert info["points_on_planes"] < 0.01 * len(ball)
+    assert np.abs(np.linalg.norm(kept, axis=1) - 10.0).mean() < 0.4 * 0.02
+
+
+def test_smoothing_does_not_depend_on_the_points_order() -> None:
+    """The work runs in a k-d tree's leaf order; the points come back in theirs."""
+    pts, _ = _box(30_000, noise=0.01)
+    shuffle = np.random.default_rng(9).permutation(len(pts))
+    out, _ = smooth_points(pts)
+    again, _ = smooth_points(pts[shuffle])
+    np.testing.assert_allclose(again, out[shuffle], rtol=0, atol=1e-9)
+
+
 def test_auto_smoothing_reads_the_noise() -> None:
     clean = _sphere(25_000)
     noisy = _sphere(25_000, noise=0.05)

@@ -2,7 +2,7 @@
 
 The MCA interpolates its points, so a scanner's noise becomes a crumpled skin. ``smooth_points`` is
 jet smoothing (Cazals and Pouget 2003; CGAL's ``jet_smooth_point_set``) made edge-aware: each point
-is projected onto the quadric height field that best fits its SMOOTH_NEIGHBOURS nearest points in the
+is projected onto the quadric height field (or plane, below) that best fits its SMOOTH_NEIGHBOURS nearest points in the
 frame of its tangent plane, and a neighbour counts in the fit by how close its normal is to the point's
 (weight exp(-((1 - |cos|) / (1 - cos SMOOTH_ANGLE))^2), the normals first filtered the same way), so
 the faces on the far side of an edge or of an engraved letter's wall do not round it off. A wall thinner
@@ -18,6 +18,17 @@ within 0.004 sigma of where they were (the cube's p99 0.082 -> 0.095% at 0.02%, 
 SMOOTH_RESIDUAL 3: the cube 0.369 -> 0.415, the torus 0.231 -> 0.251). Measured
 against the truth on noisy samples of other shapes (benchmarks/smoothing.py): an unweighted fit left
 the 20 mm cube's points at 0.60 sigma from its surface at 100k points; the weighted one at 0.36.
+
+Where the surface is flat the quadric's three curvature terms fit only noise, and its height at the point
+follows more of it than a plane's does: each point also fits the plane (the same weighted neighbours; the
+normal equations' last three rows and columns) and takes it where the median over its SMOOTH_NEIGHBOURS
+neighbours of the F statistic of those terms against the plane is below SMOOTH_PLANE_F (a flat face's median
+is about 0.8, the F(3, 42) distribution's). One point's own F decides too noisily: tested alone at 2.8, the
+torus at 0.05% noise went from 0.237 to 0.30 sigma. At 100k points the smoothed points of the 20 mm cube went
+from 0.293 to 0.232 sigma off the truth at 0.02% noise and from 0.275 to 0.209 at 0.05%, the plate from
+0.263 to 0.186 and 0.259 to 0.178, trimesh's angle block (a machined part, not tuned on) from 0.314 to 0.261
+and 0.281 to 0.22, the hourglass from 0.291 to 0.271; the torus, Spot, the Stanford bunny, the beetle, Wuson
+and Spot's subdivided surface moved by -0.02 to +0.002 sigma.
 
 Smoothing the points, rather than the mesh afterwards, was chosen by measurement: Taubin smoothing
 (trimesh) and PyMeshLab's two-step smoothing of the MCA's mesh of a noisy 100k Spot left the surface
@@ -41,6 +52,7 @@ from printprep.mca.tuning import (
     SMOOTH_CLAMP,
     SMOOTH_MIN_POINTS,
     SMOOTH_NEIGHBOURS,
+    SMOOTH_PLANE_F,
     SMOOTH_RESIDUAL,
 )
 
@@ -70,11 +82,13 @@ def _weights(normals: np.ndarray, normal: np.ndarray, angle: float) -> tuple[np.
 
 def _fit(
     centre: np.ndarray, around: np.ndarray, normal: np.ndarray, weight: np.ndarray, nearest: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(height above each point (m, 3), along its normal, of the quadric fitted to its neighbours (m, k, 3),
-    the weighted residual spread). ``nearest``: first fit the quadric to the nearest that many neighbours only,
-    then weigh every neighbour by its residual from that one, exp(-(residual / (SMOOTH_RESIDUAL x its spread))^2),
-    and fit again: a wall's other side within reach lies far off the nearest points' quadric and drops out."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(height above each point (m, 3), along its normal, of the quadric fitted to its neighbours (m, k, 3), the
+    height of the plane fitted to them with the same weights, the F statistic of the quadric's three curvature
+    terms against that plane, the quadric's weighted residual spread). ``nearest``: first fit the quadric to the
+    nearest that many neighbours only, then weigh every neighbour by its residual from that one,
+    exp(-(residual / (SMOOTH_RESIDUAL x its spread))^2), and fit again: a wall's other side within reach lies far
+    off the nearest points' quadric and drops out."""
     u, v = _frames(normal)
     xyz = np.matmul(around - centre[:, None, :], np.stack([u, v, normal], axis=2))
     x, y, z = xyz[..., 0], xyz[..., 1], np.ascontiguousarray(xyz[..., 2])
@@ -84,25 +98,38 @@ def _fit(
     np.multiply(y, y, out=basis[:, 2])
     basis[:, 3], basis[:, 4], basis[:, 5] = x, y, 1.0
     if nearest is not None:
-        coef, spread = _solve(basis[:, :, :nearest], z[:, :nearest], weight[:, :nearest])
+        coef, spread, _ = _solve(basis[:, :, :nearest], z[:, :nearest], weight[:, :nearest])
         residual = z - np.matmul(coef[:, None, :], basis)[:, 0]
         with np.errstate(over="ignore"):  # (a point whose nearest fit exactly: its far residuals weigh 0)
             weight = weight * np.exp(-((residual / (SMOOTH_RESIDUAL * np.maximum(spread, 1e-300)[:, None])) ** 2))
-    coef, spread = _solve(basis, z, weight)
-    return coef[:, 5], spread
+    coef, spread, plane = _solve(basis, z, weight, plane=True)
+    assert plane is not None
+    return coef[:, 5], plane[0], plane[1], spread
 
 
-def _solve(basis: np.ndarray, z: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(the weighted least-squares quadric's coefficients, its weighted residual spread) for the monomials
-    ``basis`` (m, 6, k) at the heights ``z`` (m, k). The weighted sum of squared residuals is sum(w z^2) - coef . rhs
-    at the solution, so the residuals themselves are never formed."""
+def _solve(
+    basis: np.ndarray, z: np.ndarray, weight: np.ndarray, plane: bool = False
+) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    """(the weighted least-squares quadric's coefficients, its weighted residual spread, and with ``plane`` the
+    plane's height at the point and the F statistic of the quadric's curvature terms against it) for the
+    monomials ``basis`` (m, 6, k) at the heights ``z`` (m, k). A weighted sum of squared residuals is
+    sum(w z^2) - coef . rhs at the solution, so the residuals themselves are never formed; the plane is the
+    normal equations' last three rows and columns."""
     weighted = basis * weight[:, None, :]
     gram = np.matmul(weighted, basis.transpose(0, 2, 1)) + 1e-12 * np.eye(6)
     rhs = np.matmul(weighted, z[..., None])
     coef = np.linalg.solve(gram, rhs)[..., 0]
-    squares = np.maximum((weight * z * z).sum(axis=1) - np.einsum("ni,ni->n", coef, rhs[..., 0]), 0.0)
+    zz = (weight * z * z).sum(axis=1)
+    squares = np.maximum(zz - np.einsum("ni,ni->n", coef, rhs[..., 0]), 0.0)
     dof = np.maximum(weight.sum(axis=1) - 6.0, 1.0)
-    return coef, np.sqrt(squares / dof)
+    spread = np.sqrt(squares / dof)
+    if not plane:
+        return coef, spread, None
+    flat = np.linalg.solve(gram[:, 3:, 3:], rhs[:, 3:])[..., 0]
+    flat_squares = np.maximum(zz - np.einsum("ni,ni->n", flat, rhs[:, 3:, 0]), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # (an exact fit: no noise to test against)
+        f_stat = np.nan_to_num((flat_squares - squares) / 3.0 / (squares / dof), nan=0.0, posinf=np.inf)
+    return coef, spread, (flat[:, 2], f_stat)
 
 
 def smooth_points(
@@ -112,6 +139,7 @@ def smooth_points(
     angle: float = SMOOTH_ANGLE,
     progress: Any = None,
     tree: cKDTree | None = None,
+    plane_test: float | None = SMOOTH_PLANE_F,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """(the points moved onto their fitted surfaces, what was done: the noise measured and how far points moved,
     in the cloud's units). Block by block, two blocks at a time (NumPy releases the GIL), in the leaf order of
@@ -129,8 +157,8 @@ def smooth_points(
     del tree
     normal = np.empty_like(p)
     filtered = np.empty_like(p)
-    shift = np.empty(n)
-    spread = np.empty(n)
+    quadric, plane, f_stat, spread, shift = (np.empty(n) for _ in range(5))
+    on_plane = np.zeros(n, bool)
 
     def normals(b: slice) -> None:  # PCA of the nearest NORMAL_NEIGHBOURS
         normal[b] = _pca_normals(p[near[b, :kn]])
@@ -143,12 +171,17 @@ def smooth_points(
 
     def fit(b: slice) -> None:
         w, _ = _weights(filtered[near[b]], filtered[b], angle)
-        shift[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w, nearest=kn if kn < k else None)
+        quadric[b], plane[b], f_stat[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w, nearest=kn if kn < k else None)
 
+    def choose(b: slice) -> None:  # the plane where the neighbourhood's median F says its curvature is noise
+        on_plane[b] = np.partition(f_stat[near[b]], k // 2, axis=1)[:, k // 2] < below
+        shift[b] = np.where(on_plane[b], plane[b], quadric[b])
+
+    below = -np.inf if plane_test is None else plane_test
     blocks = [slice(i, i + CHUNK) for i in range(0, n, CHUNK)]
     with ThreadPoolExecutor(2) as pool:
-        for what, step in (("normals", normals), ("normals filtered", filter_normals), ("fitting", fit)):
-            if progress:
+        for what, step in (("normals", normals), ("normals filtered", filter_normals), ("fitting", fit), ("fitting", choose)):
+            if progress and step is not choose:
                 progress(f"smoothing {n} points: {what}")
             list(pool.map(step, blocks))
     noise = float(np.median(spread))
@@ -156,8 +189,9 @@ def smooth_points(
     shift = np.clip(shift, -SMOOTH_CLAMP * noise, SMOOTH_CLAMP * noise)  # a larger move is a feature the fit missed, not noise
     moved = np.abs(shift)
     info = {
-        "method": "edge-aware jet (quadric) projection",
+        "method": "edge-aware jet (quadric or plane) projection",
         "neighbours": k,
+        "points_on_planes": int(on_plane.sum()),
         "angle_deg": angle,
         "noise": noise,
         "points_clamped": clamped,
@@ -187,7 +221,7 @@ def measured_noise(points: np.ndarray, sample: int = 20_000, seed: int = 0, tree
     k = min(NORMAL_NEIGHBOURS, n)
     _, nb = tree.query(points[pick], k=k, workers=-1)
     normal = _pca_normals(points[nb])
-    _, spread = _fit(points[pick], points[nb], normal, np.ones((len(pick), k)))
+    spread = _fit(points[pick], points[nb], normal, np.ones((len(pick), k)))[3]
     return float(np.median(spread))
 
 
