@@ -23,8 +23,10 @@ Where the surface is flat the quadric's three curvature terms fit only noise, an
 follows more of it than a plane's does: each point also fits the plane (the same weighted neighbours; the
 normal equations' last three rows and columns) and takes it where the median over its SMOOTH_NEIGHBOURS
 neighbours of the F statistic of those terms against the plane is below SMOOTH_PLANE_F (a flat face's median
-is about 0.8, the F(3, 42) distribution's). One point's own F decides too noisily: tested alone at 2.8, the
-torus at 0.05% noise went from 0.237 to 0.30 sigma. At 100k points the smoothed points of the 20 mm cube went
+is about 0.8, the F(3, 42) distribution's), blended with the quadric within SMOOTH_PLANE_BLEND of it. One
+point's own F decides too noisily: tested alone at 2.8, the torus at 0.05% noise went from 0.237 to 0.30
+sigma. The blend keeps close points from taking different fits: switched outright, the 1M plate's surface
+came out with 4.9% more area than the truth's (0.14.0's quadrics: 4.5%), blended 4.4%. At 100k points the smoothed points of the 20 mm cube went
 from 0.293 to 0.232 sigma off the truth at 0.02% noise and from 0.275 to 0.209 at 0.05%, the plate from
 0.263 to 0.186 and 0.259 to 0.178, trimesh's angle block (a machined part, not tuned on) from 0.314 to 0.261
 and 0.281 to 0.22, the hourglass from 0.291 to 0.271; the torus, Spot, the Stanford bunny, the beetle, Wuson
@@ -52,6 +54,7 @@ from printprep.mca.tuning import (
     SMOOTH_CLAMP,
     SMOOTH_MIN_POINTS,
     SMOOTH_NEIGHBOURS,
+    SMOOTH_PLANE_BLEND,
     SMOOTH_PLANE_F,
     SMOOTH_RESIDUAL,
 )
@@ -173,9 +176,11 @@ def smooth_points(
         w, _ = _weights(filtered[near[b]], filtered[b], angle)
         quadric[b], plane[b], f_stat[b], spread[b] = _fit(p[b], p[near[b]], filtered[b], w, nearest=kn if kn < k else None)
 
-    def choose(b: slice) -> None:  # the plane where the neighbourhood's median F says its curvature is noise
-        on_plane[b] = np.partition(f_stat[near[b]], k // 2, axis=1)[:, k // 2] < below
-        shift[b] = np.where(on_plane[b], plane[b], quadric[b])
+    def choose(b: slice) -> None:  # the plane where the neighbourhood's median F says its curvature is noise, blended
+        middle = np.partition(f_stat[near[b]], k // 2, axis=1)[:, k // 2]
+        on_plane[b] = middle < below
+        share = np.clip((below + SMOOTH_PLANE_BLEND - middle) / (2 * SMOOTH_PLANE_BLEND), 0.0, 1.0)
+        shift[b] = share * plane[b] + (1.0 - share) * quadric[b]
 
     below = -np.inf if plane_test is None else plane_test
     blocks = [slice(i, i + CHUNK) for i in range(0, n, CHUNK)]

@@ -8,7 +8,7 @@ MCA's constants were chosen"; a change here is measured there again, on shapes i
 from __future__ import annotations
 
 __all__ = [
-    "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_RESIDUAL", "SMOOTH_PLANE_F", "NOISY",
+    "PLANAR_TOLERANCE", "BYTES_PER_POINT", "PERTURBATION", "NORMAL_NEIGHBOURS", "SMOOTH_NEIGHBOURS", "SMOOTH_ANGLE", "SMOOTH_MIN_POINTS", "SMOOTH_CLAMP", "SMOOTH_RESIDUAL", "SMOOTH_PLANE_F", "SMOOTH_PLANE_BLEND", "NOISY",
     "AUTO_LADDER", "PLATEAU_TOLERANCE", "SIGNIFICANT_REGION", "AUTO_ESCAPE", "DENSE_MULTIPLE", "BRIDGING_MULTIPLE", "REGION_SHARE",
     "POCKET_RUNGS", "POCKET_DEPTH", "POCKET_MOUTH", "POCKET_ROUGHNESS", "CREASE_CLEARANCE", "CREASE_NOISE", "CREASE_REACH", "CREASE_ROUGHNESS", "FILL_REACH", "FILL_PASSES",
     "SEAL_VOTE", "SEAL_AREA", "SEAL_ACROSS", "SEAL_SEED_AGREEMENT", "SEAL_ROUGHNESS", "SEAL_SIDE", "SEAL_SEED_PULL",
@@ -32,6 +32,7 @@ SMOOTH_NEIGHBOURS = 48
 SMOOTH_ANGLE = 20.0  # degrees: the cube 100k, 0.02%: 180 (no weights) 0.60 sigma, 30 0.47, 20 0.45; Spot and torus unchanged
 SMOOTH_RESIDUAL = 6.0  # a neighbour counts by its residual from the nearest points' quadric, in this many times their spread (3: the cube and torus 0.02-0.05 sigma worse)
 SMOOTH_PLANE_F = 1.2  # plane fit where the neighbours' median F of the curvature terms is below this (a flat face's: 0.8); 1.5: the torus at 0.05% +0.009 sigma, the cube -0.012
+SMOOTH_PLANE_BLEND = 0.3  # the plane's share falls from 1 to 0 as that median goes from SMOOTH_PLANE_F - this to + this
 SMOOTH_CLAMP = 3.0  # no point moves more than this many times the measured noise (b9's range-scan edges: 5.2 mm unclamped, noise 0.1 mm)
 SMOOTH_MIN_POINTS = 20_000  # ``run`` smooths only clouds this dense: 16 points of the 397-point PCL bunny and the 1,435-point oni read
 # 0.18-0.20 spacings of "noise" (their curvature), clean Spot 100k 0.022
