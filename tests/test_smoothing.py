@@ -327,3 +327,14 @@ def test_the_version_is_the_package_metadata() -> None:
 
     declared = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())["project"]["version"]
     assert printprep.__version__ == declared
+
+
+def test_run_says_how_many_points_went_onto_planes(runner, tmp_path) -> None:
+    pts, _ = _box(25_000, noise=0.03)
+    cloud = tmp_path / "box.xyz"
+    np.savetxt(cloud, pts)
+    result = invoke(runner, "run", cloud, "-o", tmp_path / "out", "--no-pictures")
+    assert result.exit_code == 0, result.stderr
+    sm = json.loads((tmp_path / "out" / "box.json").read_text())["smoothing"]
+    assert sm["done"] and 0.5 * len(pts) < sm["points_on_planes"] < len(pts)  # the faces, not the band along the edges
+    assert f"{sm['points_on_planes']} of them onto planes" in (tmp_path / "out" / "box.report.html").read_text()

@@ -150,7 +150,8 @@ def render_html(r: dict[str, Any], embedded: dict[str, str], viewer: dict[str, A
                                      f"{_num(relief['back'])} mm behind its deepest point; {relief['points_left_out']} points left out of the footprint"))
         if sm:
             finish.append(("smoothed", f"yes: noise {_num(sm['noise'])} mm; points moved {_num(sm['moved_mean'])} mm on average, "
-                                     f"at most {_num(sm['moved_max'])} mm" if sm["done"] else f"no ({sm.get('why') or 'not asked'})"))
+                                     f"at most {_num(sm['moved_max'])} mm; {sm.get('points_on_planes', 0)} of them onto planes (flat faces), "
+                                     "the rest onto quadrics" if sm["done"] else f"no ({sm.get('why') or 'not asked'})"))
         if simp:
             finish.append(("simplified", f"{simp['faces_before']} -> {simp['faces_after']} faces; the full-resolution surface is within "
                                        f"{_num(simp['deviation_max'])} mm of the written one (tolerance {_num(simp['tolerance'])} mm){patch_note(simp)}"
