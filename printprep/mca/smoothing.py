@@ -26,11 +26,13 @@ neighbours of the F statistic of those terms against the plane is below SMOOTH_P
 is about 0.8, the F(3, 42) distribution's), blended with the quadric within SMOOTH_PLANE_BLEND of it. One
 point's own F decides too noisily: tested alone at 2.8, the torus at 0.05% noise went from 0.237 to 0.30
 sigma. The blend keeps close points from taking different fits: switched outright, the 1M plate's surface
-came out with 4.9% more area than the truth's (0.14.0's quadrics: 4.5%), blended 4.4%. At 100k points the smoothed points of the 20 mm cube went
-from 0.293 to 0.232 sigma off the truth at 0.02% noise and from 0.275 to 0.209 at 0.05%, the plate from
-0.263 to 0.186 and 0.259 to 0.178, trimesh's angle block (a machined part, not tuned on) from 0.314 to 0.261
-and 0.281 to 0.22, the hourglass from 0.291 to 0.271; the torus, Spot, the Stanford bunny, the beetle, Wuson
-and Spot's subdivided surface moved by -0.02 to +0.002 sigma.
+came out with 4.9% more area than the truth's (0.14.0's quadrics: 4.5%), blended 4.4%. At 100k points, blended,
+the smoothed points of the 20 mm cube went from 0.293 to 0.227 sigma off the truth at 0.02% noise and from
+0.275 to 0.205 at 0.05%, the plate from 0.263 to 0.182 and 0.259 to 0.174, trimesh's angle block (a machined
+part, not tuned on) from 0.314 to 0.259 and 0.281 to 0.218; the torus and Spot moved by -0.003 to +0.001
+sigma; shapes not tuned on: the hourglass 0.291 -> 0.270 and 0.254 -> 0.227, the beetle 0.394 -> 0.380 and
+0.300 -> 0.277, Wuson 0.431 -> 0.427 and 0.317 -> 0.305, the Stanford bunny and Spot's subdivided surface by
+-0.004 to 0.
 
 Smoothing the points, rather than the mesh afterwards, was chosen by measurement: Taubin smoothing
 (trimesh) and PyMeshLab's two-step smoothing of the MCA's mesh of a noisy 100k Spot left the surface
