@@ -53,6 +53,7 @@ from printprep.mca.tuning import (
     CREASE_ROUGHNESS,
     DENSE_MULTIPLE,
     FIDELITY_MAX_SHARE,
+    FIDELITY_TOLERANCE,
     FILL_PASSES,
     FILL_REACH,
     ONE_VIEW_SHARE,
@@ -66,6 +67,9 @@ from printprep.mca.tuning import (
     SEAL_ROUGHNESS,
     UNCOVER_DEPTH,
     UNCOVER_DEPTH_SPARSE,
+    UNCOVER_FAR,
+    UNCOVER_FAR_SAMPLE,
+    UNCOVER_FAR_SHARE,
     UNCOVER_HEIGHT,
     UNCOVER_RADIUS,
 )
@@ -485,7 +489,55 @@ def _uncovered(
     if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
         out, count = uncover(tri, mask, depth=depth, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * alpha,
                              normals=normals, max_roughness=CREASE_ROUGHNESS)
+        out, more = _dig_out(an, out, normals, alpha)
+        count += more
     return out, count, boundary_facets(tri, out)
+
+
+def _dig_out(an: Analysis, mask: np.ndarray, normals: tuple[np.ndarray, np.ndarray] | None, alpha: float) -> tuple[np.ndarray, int]:
+    """``mask`` with the samples buried deep under its surface dug out, and how many simplices that removed.
+
+    A global alpha fills an acute notch (two faces meeting at 45 degrees, as a dovetail slot's floor and its
+    undercut) where it is narrower than a few spacings, and ``uncover``, bounded to keep a scan's noise at convex
+    edges from being dug into, leaves the samples in its corner buried, farther from the surface than the
+    scan-fidelity tolerance. Here the samples farther than UNCOVER_FAR x that tolerance from the surface are
+    targets, and ``uncover`` runs again on the simplices of circumradius at most alpha whose apex is buried
+    within twice that of a target, without the depth, size and height bounds: a simplex goes when it passes the
+    normal tests, every apex taken as rough (its centroid outside a vertex's tangent plane), or when a target
+    lies under its open facet by more than a spacing (so the notch's floor, level with its corner, is not dug
+    into). Not when more than the fidelity's share of the samples are targets: a blob buries its scan, and no
+    digging makes it the part. Measured by ``benchmarks/partial.py``, which gives the rest: a dovetail block
+    whose lowest 8% was not scanned, noise of 0.02% of the diagonal, farthest point 1.17 -> 0.24% of the
+    diagonal at 18k points, 1.04 -> 0.88% at 92k; the angle block, 92k, 0.34 -> 0.22%. A second round dug
+    no more."""
+    from scipy.spatial import cKDTree
+
+    from printprep.analysis.deviation import point_mesh_distance
+
+    tri, n = an.tri, len(an.tri.coords)
+    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
+    faces = boundary_facets(tri, mask)
+    surface = np.zeros(n, bool)
+    surface[faces.ravel()] = True
+    buried = np.flatnonzero(~surface)
+    if len(buried) == 0:
+        return mask, 0
+    gap, _ = cKDTree(tri.coords[surface]).query(tri.coords[buried], distance_upper_bound=reach)
+    far = buried[~np.isfinite(gap)]  # farther than reach from every surface vertex; then from its faces:
+    sheet = Mesh(tri.coords, faces)
+    if len(far) > UNCOVER_FAR_SHARE * n:  # a blob, or a dense cloud: a sample's true distances tell which
+        pick = np.random.default_rng(0).choice(far, UNCOVER_FAR_SAMPLE)
+        if np.mean(point_mesh_distance(sheet, tri.coords[pick]) > reach) * len(far) > FIDELITY_MAX_SHARE * n:
+            return mask, 0
+    far = far[point_mesh_distance(sheet, tri.coords[far]) > reach] if len(far) else far
+    if len(far) == 0 or len(far) > FIDELITY_MAX_SHARE * n:
+        return mask, 0
+    targets = cKDTree(tri.coords[far])
+    gap, _ = targets.query(tri.coords[buried], distance_upper_bound=2 * reach)
+    eligible = np.zeros(n, bool)
+    eligible[buried[np.isfinite(gap)]] = True
+    return uncover(tri, mask, depth=0.0, min_radius=0.0, max_radius=alpha, max_height=np.inf, normals=normals, max_roughness=0.0,
+                   apexes=eligible, toward=(targets, 2 * reach, an.spacing / tri.scale))
 
 
 def _rejoin(

@@ -15,7 +15,7 @@ __all__ = [
     "SEAL_ORIENT_TOLERANCE", "SEAL_ORIENT_ROUNDS",
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
     "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
-    "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS",
+    "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS", "UNCOVER_FAR", "UNCOVER_FAR_SHARE", "UNCOVER_FAR_SAMPLE",
 ]
 
 # -- the cloud (points.py) and the Delaunay step (delaunay.py) ------------------------------------
@@ -147,3 +147,9 @@ LARGE_EDGE = 4.0  # x alpha, not the spacing
 # under a boundary facet, of a simplex whose circumradius exceeds UNCOVER_RADIUS. Spot 20k (14 seeds) and the
 # cube 20k: depth 0.5 instead of 1: points over 0.5% 36 -> 20 and 257 -> 93; a height of 1 x alpha: cube p99 0.59 -> 0.88%
 UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 0.5, 1.5
+# dig out (algorithm._dig_out): samples farther than UNCOVER_FAR x the fidelity tolerance from the surface (the
+# corners of acute notches), and the buried samples within twice that of them; not when more than the
+# fidelity's share of the samples lie that far (a blob buries its scan: Spot, its
+# base unscanned, carved at 128 spacings, 42k of 92k), which UNCOVER_FAR_SAMPLE of them tell when more than
+# UNCOVER_FAR_SHARE lie that far from every surface vertex (the true distances of all took 5 s there)
+UNCOVER_FAR, UNCOVER_FAR_SHARE, UNCOVER_FAR_SAMPLE = 0.5, 0.05, 2000

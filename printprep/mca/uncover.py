@@ -8,6 +8,7 @@ a closed 2-manifold, and no region is split (``regions.drop_small_regions(compon
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from printprep.mca.boundary import boundary_simplices, distinct, facet_size, open_facets
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation
@@ -31,7 +32,8 @@ def _ray_hits(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) 
 
 def uncover(
     tri: Triangulation, solid: np.ndarray, *, depth: float, min_radius: float, max_height: float, max_rounds: int = 1000,
-    normals: tuple[np.ndarray, np.ndarray] | None = None, max_roughness: float = np.inf,
+    normals: tuple[np.ndarray, np.ndarray] | None = None, max_roughness: float = np.inf, apexes: np.ndarray | None = None,
+    toward: tuple[cKDTree, float, float] | None = None, max_radius: float = np.inf,
 ) -> tuple[np.ndarray, int]:
     """Remove the boundary simplices that bridge over points lying under the surface.
 
@@ -55,6 +57,11 @@ def uncover(
     the plane test, rough apexes exposed at convex edges too: p99 up to 0.38%.) Returns (solid,
     simplices removed).
 
+    ``apexes`` (n,) bool: only simplices whose apex is one of these are removed. ``toward`` (a k-d tree of
+    target points, reach, margin; normalised units) adds a test a simplex may pass instead of the normal tests:
+    one of the 8 targets nearest the centre of its open facet, within reach of it, lies under the facet's plane
+    (on the apex's side) by more than margin; ``_dig_out`` digs so toward samples buried deep in acute notches.
+
     A removal never splits the solid: the apex is on no boundary face, so every simplex round
     it is solid, and any two of the removed simplex's solid neighbours share an edge through
     the apex, round which they stay joined (``drop_small_regions(components=...)`` relies on it).
@@ -68,10 +75,12 @@ def uncover(
     lo, hi = depth / tri.scale, max_height / tri.scale
     removed = 0
     for _ in range(max_rounds):
-        cand = cand[solid[cand] & (tri.radius[cand] > min_radius) & ~tri.flat[cand]]
+        cand = cand[solid[cand] & (tri.radius[cand] > min_radius) & (tri.radius[cand] <= max_radius) & ~tri.flat[cand]]
         open_ = open_facets(tri, solid, cand)
         j = np.argmax(open_, axis=1)
         ok = (open_.sum(axis=1) == 1) & ~on_surface[s[cand, j]]
+        if apexes is not None:
+            ok &= apexes[s[cand, j]]
         cand, j, open_ = cand[ok], j[ok], open_[ok]
         exposes_flat = (~open_ & np.append(tri.flat, False)[tri.across[cand]]).any(axis=1)
         cand, j = cand[~exposes_flat], j[~exposes_flat]
@@ -80,18 +89,30 @@ def uncover(
         height = tri.dim * tri.size[cand] / tri.scale**tri.dim / np.maximum(area, 1e-300)  # apex over facet
         deep = (height > lo) & (height <= hi)
         cand, height = cand[deep], height[deep]
+        keep = None
         if normals is not None:
             assert tri.roughness is not None
             apex = s[cand, j[deep]]
-            under = normals[1][apex] & _ray_hits(tri.coords[apex], normals[0][apex], facet[deep])
+            keep = normals[1][apex] & _ray_hits(tri.coords[apex], normals[0][apex], facet[deep])
             # a rough apex (at a corner its neighbours span three faces: its normal is none of theirs) instead
             # when the simplex lies outside a tangent plane of one of its vertices, as in a groove's corner
             # (at a convex edge or corner it lies inside them all)
             rough = tri.roughness[apex] >= max_roughness
             corners = s[cand[rough]]
             rise = np.einsum("tkj,tkj->tk", tri.coords[corners].mean(axis=1)[:, None] - tri.coords[corners], normals[0][corners])
-            under[rough] |= (normals[1][corners] & (rise > 0)).any(axis=1)
-            cand, height = cand[under], height[under]
+            keep[rough] |= (normals[1][corners] & (rise > 0)).any(axis=1)
+        if toward is not None:  # or: a target lies under the facet
+            targets, reach, margin = toward
+            f = facet[deep]
+            plane = np.cross(f[:, 1] - f[:, 0], f[:, 2] - f[:, 0])
+            gap, nearest = targets.query(f.mean(axis=1), k=8, distance_upper_bound=reach)
+            target = targets.data[np.minimum(nearest, targets.n - 1)]  # (m, 8, 3)
+            inward = np.sign(np.einsum("ij,ij->i", plane, tri.coords[s[cand, j[deep]]] - f[:, 0]))  # the apex's side
+            under = np.einsum("ij,ikj->ik", plane, target - f[:, None, 0]) * inward[:, None]
+            below = (np.isfinite(gap) & (under > margin * np.linalg.norm(plane, axis=1)[:, None])).any(axis=1)
+            keep = below if keep is None else keep | below
+        if keep is not None:
+            cand, height = cand[keep], height[keep]
         if len(cand) == 0:
             break
         # an independent set: each vertex goes to its deepest candidate
