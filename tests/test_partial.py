@@ -88,6 +88,14 @@ def test_the_normals_of_a_part_with_undercuts_are_turned_out_across_its_sharp_ed
     assert np.quantile(to_truth, 0.9) < 0.003 * tm.scale
 
 
+def test_the_samples_in_the_corners_of_acute_notches_are_dug_out() -> None:
+    """The slots' floors meet their undercuts at 45 degrees, and the alpha solid fills each corner where it is
+    narrower than a few spacings: with noise, the samples there lay up to 1.17% of the diagonal under the surface
+    before they were dug out (0.24% now)."""
+    tm = dovetail_block()
+    _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, noise=0.0002))
+
+
 def test_a_mug_with_its_bottom_unscanned_keeps_its_floor() -> None:
     """Carving seals this cloud within a few spacings but leaks under the floor (the scanned points of
     the floor come off the surface): the verdict's fidelity check catches it and the cut seals it."""

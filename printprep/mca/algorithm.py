@@ -489,13 +489,20 @@ def _uncovered(
     if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
         out, count = uncover(tri, mask, depth=depth, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * alpha,
                              normals=normals, max_roughness=CREASE_ROUGHNESS)
-        out, more = _dig_out(an, out, normals, alpha)
-        count += more
+        surface = boundary_facets(tri, out)
+        out, more = _dig_out(an, out, surface, normals, alpha)
+        if more:
+            count += more
+            surface = boundary_facets(tri, out)
+        return out, count, surface
     return out, count, boundary_facets(tri, out)
 
 
-def _dig_out(an: Analysis, mask: np.ndarray, normals: tuple[np.ndarray, np.ndarray] | None, alpha: float) -> tuple[np.ndarray, int]:
-    """``mask`` with the samples buried deep under its surface dug out, and how many simplices that removed.
+def _dig_out(
+    an: Analysis, mask: np.ndarray, faces: np.ndarray, normals: tuple[np.ndarray, np.ndarray] | None, alpha: float
+) -> tuple[np.ndarray, int]:
+    """``mask`` (whose boundary facets are ``faces``) with the samples buried deep under its surface dug out, and how
+    many simplices that removed.
 
     A global alpha fills an acute notch (two faces meeting at 45 degrees, as a dovetail slot's floor and its
     undercut) where it is narrower than a few spacings, and ``uncover``, bounded to keep a scan's noise at convex
@@ -516,20 +523,26 @@ def _dig_out(an: Analysis, mask: np.ndarray, normals: tuple[np.ndarray, np.ndarr
 
     tri, n = an.tri, len(an.tri.coords)
     reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
-    faces = boundary_facets(tri, mask)
     surface = np.zeros(n, bool)
     surface[faces.ravel()] = True
     buried = np.flatnonzero(~surface)
     if len(buried) == 0:
         return mask, 0
-    gap, _ = cKDTree(tri.coords[surface]).query(tri.coords[buried], distance_upper_bound=reach)
+    on = np.flatnonzero(surface)
+    vertices = cKDTree(tri.coords[on])
+    gap, _ = vertices.query(tri.coords[buried], distance_upper_bound=reach)
     far = buried[~np.isfinite(gap)]  # farther than reach from every surface vertex; then from its faces:
-    sheet = Mesh(tri.coords, faces)
+
+    def beyond(points: np.ndarray) -> np.ndarray:  # (against the faces round their nearest surface vertices only)
+        near = np.zeros(n, bool)
+        near[on[vertices.query(tri.coords[points], k=min(4, len(on)))[1].ravel()]] = True
+        local = faces[near[faces].any(axis=1)]
+        return np.asarray(point_mesh_distance(Mesh(tri.coords, local), tri.coords[points]) > reach)
+
     if len(far) > UNCOVER_FAR_SHARE * n:  # a blob, or a dense cloud: a sample's true distances tell which
-        pick = np.random.default_rng(0).choice(far, UNCOVER_FAR_SAMPLE)
-        if np.mean(point_mesh_distance(sheet, tri.coords[pick]) > reach) * len(far) > FIDELITY_MAX_SHARE * n:
+        if np.mean(beyond(np.random.default_rng(0).choice(far, UNCOVER_FAR_SAMPLE))) * len(far) > FIDELITY_MAX_SHARE * n:
             return mask, 0
-    far = far[point_mesh_distance(sheet, tri.coords[far]) > reach] if len(far) else far
+    far = far[beyond(far)] if len(far) else far
     if len(far) == 0 or len(far) > FIDELITY_MAX_SHARE * n:
         return mask, 0
     targets = cKDTree(tri.coords[far])
