@@ -57,7 +57,8 @@ def uncover(
     the plane test, rough apexes exposed at convex edges too: p99 up to 0.38%.) Returns (solid,
     simplices removed).
 
-    ``apexes`` (n,) bool: only simplices whose apex is one of these are removed. ``toward`` (a k-d tree of
+    ``apexes`` (n,) bool: only simplices whose apex is one of these are removed; ``max_radius``: only those of at
+    most this circumradius. ``toward`` (a k-d tree of
     target points, reach, margin; normalised units) adds a test a simplex may pass instead of the normal tests:
     one of the 8 targets nearest the centre of its open facet, within reach of it, lies under the facet's plane
     (on the apex's side) by more than margin; ``_dig_out`` digs so toward samples buried deep in acute notches.
