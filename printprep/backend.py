@@ -22,11 +22,10 @@ from typing import Any
 import numpy as np
 
 from printprep.errors import BackendError, InputError
-from printprep.mesh import Mesh, drop_unreferenced
+from printprep.mesh import Mesh
 
-__all__ = ["Pending", "isolated", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "one_sided_distance", "points_distance", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
+__all__ = ["Pending", "isolated", "check_geometry", "checks", "start_checks", "coordinates_in_range", "pymeshlab_repair", "alpha_wrap", "arrangement", "COORDINATE_LIMIT", "FILTERS"]
 
-SPLIT_DISTANCE = 100_000  # faces: a sampled mesh this large is measured in two halves at once (one_sided_distance)
 WORKERS = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 COORDINATE_LIMIT = 1e15  # |coordinate| above which native code is not given a mesh (overflow)
 
@@ -36,7 +35,8 @@ def coordinates_in_range(mesh: Mesh) -> bool:
     return bool(np.isfinite(mesh.vertices).all() and np.abs(mesh.vertices).max(initial=0.0) <= COORDINATE_LIMIT)
 
 
-def _guard(mesh: Mesh, step: str) -> None:
+def check_geometry(mesh: Mesh, step: str) -> None:
+    """An InputError naming ``step`` for a mesh native geometry code must not be given: no faces, or coordinates out of range."""
     if len(mesh.faces) == 0:
         raise InputError(f"{step}: the mesh has no faces")
     if not coordinates_in_range(mesh):
@@ -163,7 +163,7 @@ def _checks(v: np.ndarray, f: np.ndarray, self_intersections: bool) -> tuple[int
 def start_checks(mesh: Mesh, *, self_intersections: bool = True) -> Pending:
     """Pinched vertices and the self-intersecting faces, started in one child process
     (one fork) while the caller goes on; ``.result()`` gives (pinched vertices, faces or None)."""
-    _guard(mesh, "validation")
+    check_geometry(mesh, "validation")
     return Pending("validation", _checks, mesh.vertices, mesh.faces, self_intersections)
 
 
@@ -187,7 +187,7 @@ def _repair(v: np.ndarray, f: np.ndarray, steps: list[tuple[str, dict[str, Any]]
 
 def pymeshlab_repair(mesh: Mesh, steps: list[tuple[str, dict[str, Any]]], step: str) -> Mesh:
     """Apply PyMeshLab filters in order; lengths given as ("abs", value) are absolute."""
-    _guard(mesh, step)
+    check_geometry(mesh, step)
     v, f = isolated(step, _repair, mesh.vertices, mesh.faces, steps)
     return Mesh(v, f, mesh.name)
 
@@ -220,85 +220,9 @@ def _wrap(v: np.ndarray, f: np.ndarray, alpha: float, offset: float) -> tuple[np
 
 def alpha_wrap(mesh: Mesh, *, alpha: float, offset: float) -> Mesh:
     """CGAL's alpha wrap through PyMeshLab: watertight by construction (absolute lengths)."""
-    _guard(mesh, "alpha wrap")
+    check_geometry(mesh, "alpha wrap")
     v, f = isolated("alpha wrap", _wrap, mesh.vertices, mesh.faces, alpha, offset)
     return Mesh(v, f, mesh.name)
-
-
-def _hausdorff(v: np.ndarray, f: np.ndarray, tv: np.ndarray, tf: np.ndarray, samples: bool) -> dict[str, Any]:
-    import pymeshlab
-
-    ms = Mesh(v, f).to_meshset()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
-    # every vertex of the sampled mesh, and as many points again on its faces, to their nearest point on the target
-    r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=True,
-                                  samplenum=2 * len(v), maxdist=pymeshlab.PercentageValue(50), savesample=samples)
-    out: dict[str, Any] = {key: float(r[key]) for key in ("max", "mean", "RMS", "n_samples")}
-    if samples:  # PyMeshLab adds the closest points, then the samples
-        out.update(closest=ms.mesh(2).vertex_matrix(), distances=ms.mesh(2).vertex_scalar_array(), samples=ms.mesh(3).vertex_matrix())
-    return out
-
-
-def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, near: float | None = None) -> dict[str, Any]:
-    """How far ``sampled``'s surface lies from ``target``'s (PyMeshLab's Hausdorff distance, one-sided, exact
-    point-to-triangle): {"max", "mean", "RMS", "n_samples"} in the meshes' units, and "far": the (k, 3) sample
-    points of ``sampled`` farther than ``far`` from ``target`` (none when ``far`` is None). With ``near`` too, and
-    far points found: "near", the samples whose nearest point on ``target`` lies within ``near`` of a far point,
-    and the largest distance and the sum of the distances of the others ("rest_max", "rest_sum"), so that a
-    target changed only there can be measured again at those samples (``points_distance``).
-
-    PyMeshLab measures on one core: a large ``sampled`` is measured in two halves (either side of the middle of its
-    longest side, each half's vertices and twice as many points on its faces), each in its own child process at
-    the same time."""
-    _guard(sampled, "deviation")
-    _guard(target, "deviation")
-    parts = [sampled] if len(sampled.faces) < SPLIT_DISTANCE or WORKERS < 2 else _halves(sampled)
-    pending = [Pending("deviation", _hausdorff, p.vertices, p.faces, target.vertices, target.faces, far is not None) for p in parts]
-    try:
-        halves = [p.result() for p in pending]
-    finally:
-        for p in pending:
-            p.cancel()
-    n = sum(h["n_samples"] for h in halves)
-    out: dict[str, Any] = {"max": max(h["max"] for h in halves), "mean": sum(h["mean"] * h["n_samples"] for h in halves) / n,
-                           "RMS": float(np.sqrt(sum(h["RMS"] ** 2 * h["n_samples"] for h in halves) / n)), "n_samples": n}
-    if far is None:
-        return {**out, "far": np.zeros((0, 3))}
-    samples, closest, distances = (np.concatenate([h[key] for h in halves]) for key in ("samples", "closest", "distances"))
-    out["far"] = samples[distances > far]
-    if near is not None and len(out["far"]):
-        from scipy.spatial import cKDTree
-
-        close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
-        out.update(near=samples[close], rest_max=float(distances[~close].max(initial=0.0)), rest_sum=float(distances[~close].sum()))
-    return out
-
-
-def _halves(mesh: Mesh) -> list[Mesh]:
-    """``mesh``'s faces in two halves across the middle of its longest side (each half's vertices only)."""
-    centres = mesh.vertices[:, int(np.argmax(np.ptp(mesh.vertices, axis=0)))][mesh.faces].sum(axis=1)
-    order = np.argpartition(centres, len(centres) // 2)
-    return [drop_unreferenced(Mesh(mesh.vertices, mesh.faces[half])) for half in (order[: len(order) // 2], order[len(order) // 2 :])]
-
-
-def _points_distance(points: np.ndarray, tv: np.ndarray, tf: np.ndarray) -> dict[str, float]:
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=points))
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=tv, face_matrix=tf.astype(np.int32)))
-    r = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=False,
-                                  samplenum=len(points), maxdist=pymeshlab.PercentageValue(50))
-    return {key: float(r[key]) for key in ("max", "mean", "n_samples")}
-
-
-def points_distance(points: np.ndarray, target: Mesh) -> dict[str, float]:
-    """How far each of ``points`` ((k, 3)) lies from ``target``'s surface, exact point-to-triangle (PyMeshLab):
-    {"max", "mean", "n_samples"}; one child process."""
-    _guard(target, "deviation")
-    if not len(points):
-        return {"max": 0.0, "mean": 0.0, "n_samples": 0.0}
-    return isolated("deviation", _points_distance, np.ascontiguousarray(points, dtype=np.float64), target.vertices, target.faces)  # type: ignore[no-any-return]
 
 
 def _arrangement(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray, int]:
@@ -346,7 +270,7 @@ def _exact_crossings(v: np.ndarray, f: np.ndarray) -> int:
 def exact_crossings(mesh: Mesh) -> int:
     """Pairs of faces that cross or touch away from their shared vertices, by CGAL's exact predicates
     (libigl, in a child)."""
-    _guard(mesh, "exact self-intersection test")
+    check_geometry(mesh, "exact self-intersection test")
     return isolated("exact self-intersection test", _exact_crossings, mesh.vertices, mesh.faces, library="libigl")  # type: ignore[no-any-return]
 
 
@@ -361,5 +285,5 @@ def arrangement(mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np
 
 def start_arrangement(mesh: Mesh) -> Pending:
     """``arrangement`` started in its child while the caller goes on; ``.result()`` gives its value."""
-    _guard(mesh, "arrangement")
+    check_geometry(mesh, "arrangement")
     return Pending("arrangement", _arrangement, mesh.vertices, mesh.faces, library="libigl")

@@ -206,7 +206,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     rough = sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1)))
     mesh = Mesh(rough, sphere.faces, "rough")
     unpatched = Mesh.from_manifold(mesh.to_manifold()[0].simplify(2 * 0.02))
-    assert mod.one_sided_distance(mesh, unpatched)["max"] > 0.02  # what the patch has to mend
+    assert mod.surface_distance(mesh, unpatched)["max"] > 0.02  # what the patch has to mend
     monkeypatch.setattr(mod, "SAFETY", 2.0)
     out, info = simplify(mesh, tolerance=0.02)
     assert info["done"] and info["within_tolerance"] and info["deviation_max"] <= 0.02
@@ -214,7 +214,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     assert patch["far_points"] > 0 and patch["far_margin"] in mod.FAR_MARGINS and "crossing_faces" not in patch
     assert len(unpatched.faces) == patch["faces_simplified"] < info["faces_after"] < 0.8 * len(mesh.faces)
     assert validate(out).printable
-    again = mod.one_sided_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
+    again = mod.surface_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
     assert again["max"] <= info["deviation_max"] + 1e-9 and again["mean"] == pytest.approx(info["deviation_mean"], rel=0.1)
     assert "points of it lay farther than the tolerance" in mod.patch_note(info)
     monkeypatch.setattr(mod, "SAFETY", 6.0)  # far everywhere: putting it all back would be no simplification
@@ -222,29 +222,36 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     assert same is mesh and not info["done"] and "no fewer faces" in info["why"]
 
 
-def test_the_deviation_measured_in_two_halves_at_once_is_the_one_measurement(monkeypatch) -> None:
-    """A large sampled mesh is measured in two children (either side of its middle): the same largest and mean
-    distance as one child, the same vertices found farther than the tolerance, and the samples near them."""
-    import printprep.backend as backend
+def test_the_deviation_is_pymeshlab_s_hausdorff_distance() -> None:
+    """The deviation a simplification states (libigl's exact distances from every vertex and twice as many
+    stratified points on the faces) is PyMeshLab's one-sided Hausdorff distance of the same surfaces: the same
+    largest distance at the vertices, the same mean and RMS; the samples farther than a tolerance and the
+    samples near them are found, and a target changed there is measured again at those samples alone."""
+    import pymeshlab
+
+    from printprep.analysis.deviation import points_distance, surface_distance, surface_samples
 
     sphere = _fine_sphere()
     rough = Mesh(sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1))), sphere.faces)
     target = Mesh.from_manifold(rough.to_manifold()[0].simplify(0.04))
-    measured = {}
-    for split in (10**9, 1000):
-        monkeypatch.setattr(backend, "SPLIT_DISTANCE", split)
-        measured[split] = backend.one_sided_distance(rough, target, far=0.02, near=0.5)
-    one, two = measured[10**9], measured[1000]
-    assert one["max"] == pytest.approx(two["max"], rel=0.05) and one["mean"] == pytest.approx(two["mean"], rel=0.02)
-    assert two["n_samples"] == pytest.approx(one["n_samples"], rel=0.05) and two["RMS"] == pytest.approx(one["RMS"], rel=0.02)
-
-    def far_vertices(found: dict) -> set:  # every vertex is a sample in both; the points on faces are random
-        return {tuple(p) for p in found["far"]} & {tuple(p) for p in rough.vertices}
-
-    assert far_vertices(one) == far_vertices(two) and len(far_vertices(one)) > 0
-    assert len(two["near"]) >= len(two["far"]) and two["rest_max"] <= two["max"]
-    halves = backend._halves(rough)
-    assert sum(len(h.faces) for h in halves) == len(rough.faces) and all(len(h.vertices) < 0.6 * len(rough.vertices) for h in halves)
+    ms = rough.to_meshset()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=target.vertices, face_matrix=target.faces.astype(np.int32)))
+    ref = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=True,
+                                    samplenum=2 * len(rough.vertices), maxdist=pymeshlab.PercentageValue(50))
+    at_vertices = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=False,
+                                            samplenum=len(rough.vertices), maxdist=pymeshlab.PercentageValue(50))
+    found = surface_distance(rough, target, far=0.02, near=0.5)
+    assert found["n_samples"] == 3 * len(rough.vertices) == pytest.approx(ref["n_samples"], rel=0.01)
+    assert found["max"] >= at_vertices["max"] - 1e-9 and found["max"] == pytest.approx(ref["max"], rel=0.05)
+    assert found["mean"] == pytest.approx(ref["mean"], rel=0.02) and found["RMS"] == pytest.approx(ref["RMS"], rel=0.02)
+    assert points_distance(rough.vertices, target)["max"] == pytest.approx(at_vertices["max"], rel=1e-6)
+    assert 0 < len(found["far"]) <= len(found["near"]) and found["rest_max"] <= 0.02 < found["max"]
+    assert points_distance(found["far"], target)["max"] == pytest.approx(found["max"], rel=1e-9)
+    assert surface_distance(rough, target)["far"].shape == (0, 3)
+    flat = Mesh(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), np.array([[0, 1, 2], [0, 2, 3]]))
+    on = surface_samples(flat, 1000, seed=3)  # stratified: each of two equal faces gets half the points
+    assert np.allclose(on[:, 2], 0) and (on[:, :2] >= 0).all() and (on[:, :2] <= 1).all()
+    assert (on[:, 0] > on[:, 1]).sum() == 500
 
 
 def test_a_patch_s_seams_are_tidied() -> None:

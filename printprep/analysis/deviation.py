@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from printprep.mesh import Mesh
+from printprep.backend import check_geometry
+from printprep.mesh import Mesh, face_areas
 
-__all__ = ["deviation", "point_mesh_distance", "point_triangle_distance"]
+__all__ = ["deviation", "point_mesh_distance", "point_triangle_distance", "surface_distance", "surface_samples", "points_distance"]
 
 MAX_POINTS = 20000
 NEIGHBOURS = 8
@@ -135,3 +136,65 @@ def deviation(mesh: Mesh, points_mm: np.ndarray, *, tolerance_mm: float, max_poi
         "tolerance_mm": tolerance_mm,
         "share_within": float((dist <= tolerance_mm).mean()),
     }
+
+
+def surface_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, near: float | None = None, seed: int = 0) -> dict[str, Any]:
+    """How far ``sampled``'s surface lies from ``target``'s, one-sided: every vertex of ``sampled`` and twice as
+    many points on its faces (``surface_samples``), each to its nearest point of
+    ``target`` (libigl's exact point-to-triangle distance over an AABB tree, on every core): {"max", "mean",
+    "RMS", "n_samples"} in the meshes' units, and "far": the (k, 3) samples farther than ``far`` from ``target``
+    (none when ``far`` is None). With ``near`` too, and far points found: "near", the samples whose nearest point
+    on ``target`` lies within ``near`` of a far point, and the largest distance and the sum of the distances of
+    the others ("rest_max", "rest_sum"), so that a target changed only there can be measured again at those
+    samples (``points_distance``).
+
+    (PyMeshLab's one-sided Hausdorff distance, the same kind of samples and the same exact distance, took 6.5-7.5 s
+    in two child processes where this takes 4.7-4.9 s: 2.2M samples of a 1.44M-face smoothed torus to its
+    143k-face simplification, the same largest distance.)"""
+    for mesh in (sampled, target):
+        check_geometry(mesh, "deviation")
+    samples = np.vstack([sampled.vertices, surface_samples(sampled, 2 * len(sampled.vertices), seed=seed)])
+    squared, closest = _nearest(samples, target)
+    distances = np.sqrt(squared)
+    out: dict[str, Any] = {"max": float(distances.max()), "mean": float(distances.mean()), "RMS": float(np.sqrt(squared.mean())),
+                           "n_samples": len(samples), "far": samples[distances > far] if far is not None else np.zeros((0, 3))}
+    if near is not None and len(out["far"]):
+        close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
+        out.update(near=samples[close], rest_max=float(distances[~close].max(initial=0.0)), rest_sum=float(distances[~close].sum()))
+    return out
+
+
+def surface_samples(mesh: Mesh, n: int, *, seed: int = 0) -> np.ndarray:
+    """(n, 3) points on ``mesh``'s faces, uniform by area and stratified: the faces' areas laid end to end and
+    cut into ``n`` equal steps, one point in each step, at a random place in its face (so every face at least
+    1/n of the area gets a point). (trimesh's ``sample_surface``, uniform but not stratified, took 2.3 s for
+    1.44M points on a 1.44M-face mesh, this 0.9 s.)"""
+    v, f = mesh.vertices, mesh.faces
+    rng = np.random.default_rng(seed)
+    ends = np.cumsum(face_areas(v, f))
+    faces = np.minimum(np.searchsorted(ends, (np.arange(n) + rng.random()) * (ends[-1] / n)), len(f) - 1)
+    r1, r2 = rng.random((2, n))
+    s = np.sqrt(r1)
+    return (v[f[faces, 0]] * (1 - s)[:, None] + v[f[faces, 1]] * (s * (1 - r2))[:, None]
+            + v[f[faces, 2]] * (s * r2)[:, None])
+
+
+def points_distance(points: np.ndarray, target: Mesh) -> dict[str, float]:
+    """How far each of ``points`` ((k, 3)) lies from ``target``'s surface, exact point-to-triangle (libigl):
+    {"max", "mean", "n_samples"}."""
+    check_geometry(target, "deviation")
+    if not len(points):
+        return {"max": 0.0, "mean": 0.0, "n_samples": 0.0}
+    distances = np.sqrt(_nearest(np.asarray(points, dtype=np.float64).reshape(-1, 3), target)[0])
+    return {"max": float(distances.max()), "mean": float(distances.mean()), "n_samples": float(len(distances))}
+
+
+def _nearest(points: np.ndarray, target: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(squared distances, nearest points) of ``points`` on ``target``'s faces."""
+    import igl
+
+    squared, _, closest = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
+                                                          np.ascontiguousarray(target.vertices, dtype=np.float64),
+                                                          np.ascontiguousarray(target.faces, dtype=np.int64))
+    return np.asarray(squared).ravel(), np.asarray(closest)
+
