@@ -114,3 +114,51 @@ def test_write_is_atomic(tmp_path, monkeypatch) -> None:
     with pytest.raises(KeyboardInterrupt):
         write_mesh(mesh, target, "stl-binary")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_binary_ply_is_memory_mapped_where_faces_are_triangles_and_read_row_by_row_otherwise(tmp_path) -> None:
+    """A binary PLY of triangles is read memory-mapped (the same faces as plyfile's row-by-row read, the file
+    untouched); one with a quad is read row by row, fanned; a truncated one is one clear error."""
+    import io
+
+    import plyfile
+
+    mesh, _ = read_mesh(MESHES / "c3d_spot.obj")
+    path = write_mesh(mesh, tmp_path / "spot.ply")
+    before = path.read_bytes()
+    back, _ = read_mesh(path)
+    rows = plyfile.PlyData.read(io.BytesIO(before))  # plyfile's own reading, row by row
+    assert np.array_equal(back.faces, np.vstack(rows["face"].data["vertex_indices"])) and np.array_equal(back.faces, mesh.faces)
+    assert np.array_equal(back.vertices, mesh.vertices) and path.read_bytes() == before
+    assert np.array_equal(np.asarray(trimesh.load(path, process=False).faces), mesh.faces)  # another reader agrees
+
+    vert = np.array([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1)], dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    polys = np.empty(2, dtype=[("vertex_indices", "O")])
+    polys["vertex_indices"] = [np.array([0, 1, 2, 3], np.int32), np.array([0, 1, 4], np.int32)]
+    mixed = tmp_path / "mixed.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(vert, "vertex"), plyfile.PlyElement.describe(polys, "face")]).write(str(mixed))
+    fanned, _ = read_mesh(mixed)
+    corners = [[tuple(fanned.vertices[i]) for i in face] for face in fanned.faces]
+    assert corners == [[tuple(vert[i].tolist()) for i in face] for face in ([0, 1, 2], [0, 2, 3], [0, 1, 4])]
+
+    cut = tmp_path / "cut.ply"
+    cut.write_bytes(before[: len(before) - 7])
+    with pytest.raises(InputError, match="malformed PLY"):
+        read_mesh(cut)
+
+
+def test_regular_off_records_are_parsed_at_once_and_others_record_by_record(tmp_path) -> None:
+    """Quads only (regular): fanned as the record-by-record parse fans them; triangles and quads mixed: the
+    same; a regular file with an index out of range: the record-by-record parse's message naming the record."""
+    quads = "OFF\n6 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n2 1 0\n4 0 1 2 3\n4 1 4 5 2\n"
+    mixed = "OFF\n# a comment\n6 3 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n2 1 0\n4 0 1 2 3\n3 1 4 5\n3 1 5 2\n"
+    (tmp_path / "quads.off").write_text(quads)
+    (tmp_path / "mixed.off").write_text(mixed)
+    v, f = mesh_io.parse_off(tmp_path / "quads.off")
+    assert v.shape == (6, 3) and f.tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]]
+    assert mesh_io._off_records(quads.splitlines()[2:], 6, 2) is not None  # (the numpy parse took it)
+    assert mesh_io.parse_off(tmp_path / "mixed.off")[1].tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]]
+    assert mesh_io._off_records(mixed.splitlines()[3:], 6, 3) is None
+    (tmp_path / "far.off").write_text(quads.replace("4 1 4 5 2", "4 1 4 9 2"))
+    with pytest.raises(InputError, match="OFF face record 2 is malformed"):
+        read_mesh(tmp_path / "far.off")
