@@ -162,3 +162,18 @@ def test_regular_off_records_are_parsed_at_once_and_others_record_by_record(tmp_
     (tmp_path / "far.off").write_text(quads.replace("4 1 4 5 2", "4 1 4 9 2"))
     with pytest.raises(InputError, match="OFF face record 2 is malformed"):
         read_mesh(tmp_path / "far.off")
+
+
+def test_welding_merges_round_off_and_keeps_float32_neighbours_apart() -> None:
+    """STL corners are welded on a grid of 1e-10 of the part's size: 0.0, -0.0 and 1e-17 are one point, two
+    float32 neighbours at 10 mm are two, and every corner maps to its own position; far from the origin
+    (keys beyond int64) the same."""
+    step = float(np.spacing(np.float32(10.0)))
+    corners = np.array([[0.0, 0, 0], [-0.0, 1e-17, 0], [10, 10, 10], [10 + step, 10, 10], [10, 0, 0], [1e-17, -0.0, 0.0]])
+    points, inverse = mesh_io._weld_points(corners)
+    assert len(points) == 4 and inverse[0] == inverse[1] == inverse[5] and len({inverse[2], inverse[3], inverse[4]}) == 3
+    np.testing.assert_allclose(points[inverse], corners, atol=1e-9)
+    far = corners + 1e12
+    points, inverse = mesh_io._weld_points(far)
+    np.testing.assert_allclose(points[inverse], far, rtol=0, atol=1e-3)
+    assert len(points) <= 4
