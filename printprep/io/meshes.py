@@ -161,7 +161,7 @@ def weld(mesh: Mesh) -> Mesh:
 
 def _weld_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(unique points, index of each input point), welded on a grid of 1e-10 of the part's size, in the
-    order the grid's cells sort (a lexicographic sort of the three columns: 1.8 s for the 4.3M corners of
+    order the grid's cells sort (a lexicographic sort of the three columns: 2.1 s for the 4.3M corners of
     a 1.44M-face STL, where ``np.unique`` of the rows took 2.9 s).
 
     Round-off residues such as 1e-17 against 0.0 (common in CAD exports) count as
@@ -227,7 +227,7 @@ def parse_off(path: Path, *, need_faces: bool = True) -> tuple[np.ndarray, np.nd
     """Strict OFF parser: the counts in the header must match the records.
 
     Regular records (every vertex three numbers or more, every face the same number of corners) are parsed by
-    numpy (1.4 s for a 1.44M-face mesh where the record-by-record parse took 10.7 s); any other file, and one
+    numpy (1.6-1.8 s for a 1.44M-face mesh where the record-by-record parse took 9.3 s); any other file, and one
     the fast parse rejects, record by record, which names the first bad record."""
     text = path.read_text(errors="replace")
     lines = [ln for ln in (text.splitlines() if "#" not in text else (ln.split("#")[0] for ln in text.splitlines())) if ln.strip()]
@@ -307,8 +307,9 @@ def load_ply(path: Path) -> tuple[Any, np.ndarray]:
     """(plyfile.PlyData, (n, 3) float64 vertices) of a PLY file; also used for PLY clouds.
 
     A binary file is read by plyfile memory-mapped (copy-on-write: the file is never written) where each
-    element's lists are a triangle's (TRIANGLE_LISTS), and copied off the file: plyfile's row-by-row read of
-    a binary element took 6.0 s for a 1M-point cloud and 10.4 s for a 1.44M-face mesh, this 0.1 and 0.3 s.
+    element's lists are a triangle's (TRIANGLE_LISTS), and copied off the file: with plyfile's row-by-row read of
+    a binary element a 1M-point cloud took 5.2 s to read and a 1.44M-face mesh 9.2 s, now 0.5 and 0.3 s
+    (``benchmarks/formats.py``).
     Any other binary file (polygons, triangle strips, a range grid) and an ASCII one are read row by row."""
     import plyfile
 
@@ -383,7 +384,7 @@ def _strips(strips: np.ndarray) -> np.ndarray:
 
 def _write_ply(mesh: Mesh, path: Path) -> None:
     """Binary little-endian PLY: the header by plyfile, the records as numpy writes them (plyfile writes a
-    list property row by row: 3.5 s for 1.44M faces, this 0.1 s)."""
+    list property row by row: 3.3 s for 1.44M faces, this 0.04 s)."""
     import plyfile
 
     vert = np.empty(len(mesh.vertices), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
@@ -416,7 +417,7 @@ def _write_obj(mesh: Mesh, path: Path) -> None:
 
 def _write_rows(fh: Any, line: str, rows: np.ndarray, chunk: int = 100_000) -> None:
     """``rows`` as text, ``line`` formatting each, a chunk of rows per call of the % operator (np.savetxt
-    formats row by row: 4.8 s for a 1.44M-face OFF, this 1.5 s)."""
+    formats row by row: 4.8 s for a 1.44M-face OFF, this 1.3 s)."""
     for start in range(0, len(rows), chunk):
         part = rows[start : start + chunk]
         fh.write((line * len(part)) % tuple(part.ravel().tolist()))
