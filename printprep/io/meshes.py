@@ -313,11 +313,12 @@ def load_ply(path: Path) -> tuple[Any, np.ndarray]:
     Any other binary file (polygons, triangle strips, a range grid) and an ASCII one are read row by row."""
     import plyfile
 
-    data = path.read_bytes()
-    if not data.startswith(b"ply"):
+    with path.open("rb") as fh:
+        head = fh.read(2048)
+    if not head.startswith(b"ply"):
         raise InputError(f"{path}: not a PLY file (no 'ply' magic line)")
     ply = None
-    if b"format ascii" not in data[:2048]:
+    if b"format ascii" not in head:
         try:
             ply = plyfile.PlyData.read(str(path), mmap="c", known_list_len=TRIANGLE_LISTS)
             for el in ply.elements:
@@ -325,7 +326,8 @@ def load_ply(path: Path) -> tuple[Any, np.ndarray]:
         except (plyfile.PlyParseError, ValueError, OSError):  # polygons, or malformed: read row by row below
             ply = None
     if ply is None:
-        if b"\r\n" in data[:2048] and b"format ascii" in data[:2048]:
+        data = path.read_bytes()
+        if b"\r\n" in head and b"format ascii" in head:
             data = data.replace(b"\r\n", b"\n")  # Windows copies of ASCII PLY
         try:
             ply = plyfile.PlyData.read(io.BytesIO(data))
