@@ -80,11 +80,13 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = True, smooth: bool | None = None) -> dict:
+def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = True, smooth: bool | None = None,
+            formats: tuple[str, ...] | None = ("stl-binary",)) -> dict:
     """printprep's whole job on one input, as `printprep run` does it (runs in a child process):
     load, smoothing where the cloud reads as noisy (``smooth`` None, as `run` decides; False: never), MCA with
     the Delaunay ``engine``, validation (PyMeshLab's checks in their child while the report's analyses run
-    here), repair where needed, simplification (unless not ``simplify``), binary STL + JSON sidecar, the report."""
+    here), repair where needed, simplification (unless not ``simplify``), ``formats`` (None: the profile's, 3MF
+    and binary STL for generic-fff) + JSON sidecar, the report."""
     import os
 
     os.environ["PRINTPREP_DELAUNAY"] = engine
@@ -98,7 +100,7 @@ def one_run(path: str, pictures: bool, engine: str = "qhull", simplify: bool = T
     out = RESULTS / "run"
     out.mkdir(parents=True, exist_ok=True)
     job = Job(input=Path(path), profile=load_profile("generic-fff"), out_dir=out, scale_to_fit=True, pictures=pictures,
-              formats=("stl-binary",), simplify=simplify, smooth=smooth)
+              formats=formats, simplify=simplify, smooth=smooth)
     s = time.perf_counter()
     result = run_job(job)
     wall = time.perf_counter() - s
@@ -183,11 +185,14 @@ def main() -> None:
     ap.add_argument("--every-face", action="store_true", help="also time `run --no-simplify`, before each default run")
     ap.add_argument("--bare-job", action="store_true",
                     help="also time `run --no-smooth --no-simplify` (the MCA of the raw points, the checks, export, the report)")
+    ap.add_argument("--formats", default="stl-binary",
+                    help="what `run` writes: stl-binary (the tables' figures), or profile (the profile's formats, as a user's run: 3MF and STL)")
     ap.add_argument("--child", nargs="+")
     args = ap.parse_args()
     if args.child:
         kind, *rest = args.child
-        fn = {"run": lambda p, pic, engine, simp="1", smooth="auto": one_run(p, pic == "1", engine, simp == "1", None if smooth == "auto" else False),
+        fn = {"run": lambda p, pic, engine, simp="1", smooth="auto", formats="stl-binary": one_run(
+                  p, pic == "1", engine, simp == "1", None if smooth == "auto" else False, None if formats == "profile" else (formats,)),
               "qhull": one_qhull, "open3d": lambda p, m: one_open3d(p, float(m)),
               "pictures": lambda n: one_pictures(int(n))}[kind]
         print(json.dumps(fn(*rest)))
@@ -217,7 +222,7 @@ def main() -> None:
         for engine in engines:  # --every-face: the run without simplification, then the default, side by side
             if args.every_face:
                 runs[f"{engine}, --no-simplify"] = child("run", str(path), "1" if args.run_pictures else "0", engine, "0")
-            runs[engine] = child("run", str(path), "1" if args.run_pictures else "0", engine)
+            runs[engine] = child("run", str(path), "1" if args.run_pictures else "0", engine, "1", "auto", args.formats)
             if args.bare_job:
                 runs[f"{engine}, --no-smooth --no-simplify"] = child("run", str(path), "1" if args.run_pictures else "0", engine, "0", "0")
         row = {"input": label, "qhull": q, "run": runs.get("qhull"), "runs": runs}
