@@ -4,7 +4,7 @@ manifold3d's ``simplify`` collapses edges only where the solid stays a closed 2-
 needs no repair. Its tolerance is not a bound (a noisy 270k Spot, 100 mm, simplified at 0.04 mm moved by
 up to 0.086 mm), so the deviation is measured afterwards: the one-sided distance from the full-resolution
 surface (every vertex, and twice as many points on its faces) to the simplified one, exact point-to-triangle
-(libigl, ``analysis.deviation.surface_distance``). Where the full surface lies farther
+(libigl, ``analysis.deviation.one_sided_distance``). Where the full surface lies farther
 than the tolerance it is put back (below), so manifold3d is asked for the tolerance itself (SAFETY 1). Asked
 for half of it, with the wider crossing margins below, 1.5-2.5 times the faces were written for the same bound
 (smoothed 270k samples of Spot, the cube, a torus and the Stanford bunny with 0.02% and 0.05% noise, 0.02 mm at
@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from printprep.analysis.deviation import points_distance, surface_distance
+from printprep.analysis.deviation import one_sided_distance, points_distance
 from printprep.backend import checks
 from printprep.errors import InputError
 from printprep.mesh import Mesh, drop_unreferenced, face_areas
@@ -142,7 +142,7 @@ def _within(mesh: Mesh, full: Any, out: Mesh, shells: int, tolerance: float | No
     may have changed; ``out`` as it is when that does not bring it within."""
     unit = float(np.median(np.linalg.norm(mesh.vertices[mesh.faces[:, 0]] - mesh.vertices[mesh.faces[:, 1]], axis=1)))
     reach = NEAR * FAR_MARGINS[-1] * unit  # beyond this from every far point no box reaches: the surface there stays as it is
-    moved = surface_distance(mesh, out, far=tolerance, near=reach)
+    moved = one_sided_distance(mesh, out, far=tolerance, near=reach)
     far = moved["far"]
     if tolerance is None or not len(far):
         return out, moved, {}

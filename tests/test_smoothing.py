@@ -206,7 +206,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     rough = sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1)))
     mesh = Mesh(rough, sphere.faces, "rough")
     unpatched = Mesh.from_manifold(mesh.to_manifold()[0].simplify(2 * 0.02))
-    assert mod.surface_distance(mesh, unpatched)["max"] > 0.02  # what the patch has to mend
+    assert mod.one_sided_distance(mesh, unpatched)["max"] > 0.02  # what the patch has to mend
     monkeypatch.setattr(mod, "SAFETY", 2.0)
     out, info = simplify(mesh, tolerance=0.02)
     assert info["done"] and info["within_tolerance"] and info["deviation_max"] <= 0.02
@@ -214,7 +214,7 @@ def test_where_the_simplified_surface_moved_too_far_the_full_surface_is_put_back
     assert patch["far_points"] > 0 and patch["far_margin"] in mod.FAR_MARGINS and "crossing_faces" not in patch
     assert len(unpatched.faces) == patch["faces_simplified"] < info["faces_after"] < 0.8 * len(mesh.faces)
     assert validate(out).printable
-    again = mod.surface_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
+    again = mod.one_sided_distance(mesh, out)  # measured again everywhere: the local measurement bounds it
     assert again["max"] <= info["deviation_max"] + 1e-9 and again["mean"] == pytest.approx(info["deviation_mean"], rel=0.1)
     assert "points of it lay farther than the tolerance" in mod.patch_note(info)
     monkeypatch.setattr(mod, "SAFETY", 6.0)  # far everywhere: putting it all back would be no simplification
@@ -229,7 +229,7 @@ def test_the_deviation_is_pymeshlab_s_hausdorff_distance() -> None:
     samples near them are found, and a target changed there is measured again at those samples alone."""
     import pymeshlab
 
-    from printprep.analysis.deviation import points_distance, surface_distance, surface_samples
+    from printprep.analysis.deviation import one_sided_distance, points_distance, surface_samples
 
     sphere = _fine_sphere()
     rough = Mesh(sphere.vertices * (1 + 0.002 * np.random.default_rng(0).normal(size=(len(sphere.vertices), 1))), sphere.faces)
@@ -240,14 +240,14 @@ def test_the_deviation_is_pymeshlab_s_hausdorff_distance() -> None:
                                     samplenum=2 * len(rough.vertices), maxdist=pymeshlab.PercentageValue(50))
     at_vertices = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, samplevert=True, sampleedge=False, sampleface=False,
                                             samplenum=len(rough.vertices), maxdist=pymeshlab.PercentageValue(50))
-    found = surface_distance(rough, target, far=0.02, near=0.5)
+    found = one_sided_distance(rough, target, far=0.02, near=0.5)
     assert found["n_samples"] == 3 * len(rough.vertices) == pytest.approx(ref["n_samples"], rel=0.01)
     assert found["max"] >= at_vertices["max"] - 1e-9 and found["max"] == pytest.approx(ref["max"], rel=0.05)
     assert found["mean"] == pytest.approx(ref["mean"], rel=0.02) and found["RMS"] == pytest.approx(ref["RMS"], rel=0.02)
     assert points_distance(rough.vertices, target)["max"] == pytest.approx(at_vertices["max"], rel=1e-6)
     assert 0 < len(found["far"]) <= len(found["near"]) and found["rest_max"] <= 0.02 < found["max"]
     assert points_distance(found["far"], target)["max"] == pytest.approx(found["max"], rel=1e-9)
-    assert surface_distance(rough, target)["far"].shape == (0, 3)
+    assert one_sided_distance(rough, target)["far"].shape == (0, 3)
     flat = Mesh(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), np.array([[0, 1, 2], [0, 2, 3]]))
     on = surface_samples(flat, 1000, seed=3)  # stratified: each of two equal faces gets half the points
     assert np.allclose(on[:, 2], 0) and (on[:, :2] >= 0).all() and (on[:, :2] <= 1).all()

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from printprep.backend import check_geometry
 from printprep.mesh import Mesh, face_areas
 
-__all__ = ["deviation", "point_mesh_distance", "point_triangle_distance", "surface_distance", "surface_samples", "points_distance"]
+__all__ = ["deviation", "point_mesh_distance", "point_triangle_distance", "one_sided_distance", "surface_samples", "points_distance", "exact_distance"]
 
 MAX_POINTS = 20000
 NEIGHBOURS = 8
@@ -138,7 +138,7 @@ def deviation(mesh: Mesh, points_mm: np.ndarray, *, tolerance_mm: float, max_poi
     }
 
 
-def surface_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, near: float | None = None, seed: int = 0) -> dict[str, Any]:
+def one_sided_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, near: float | None = None, seed: int = 0) -> dict[str, Any]:
     """How far ``sampled``'s surface lies from ``target``'s, one-sided: every vertex of ``sampled`` and twice as
     many points on its faces (``surface_samples``), each to its nearest point of
     ``target`` (libigl's exact point-to-triangle distance over an AABB tree, on every core): {"max", "mean",
@@ -154,9 +154,8 @@ def surface_distance(sampled: Mesh, target: Mesh, *, far: float | None = None, n
     for mesh in (sampled, target):
         check_geometry(mesh, "deviation")
     samples = np.vstack([sampled.vertices, surface_samples(sampled, 2 * len(sampled.vertices), seed=seed)])
-    squared, closest = _nearest(samples, target)
-    distances = np.sqrt(squared)
-    out: dict[str, Any] = {"max": float(distances.max()), "mean": float(distances.mean()), "RMS": float(np.sqrt(squared.mean())),
+    distances, closest = exact_distance(samples, target)
+    out: dict[str, Any] = {"max": float(distances.max()), "mean": float(distances.mean()), "RMS": float(np.sqrt((distances**2).mean())),
                            "n_samples": len(samples), "far": samples[distances > far] if far is not None else np.zeros((0, 3))}
     if near is not None and len(out["far"]):
         close = np.isfinite(cKDTree(out["far"]).query(closest, distance_upper_bound=near)[0])
@@ -185,16 +184,16 @@ def points_distance(points: np.ndarray, target: Mesh) -> dict[str, float]:
     check_geometry(target, "deviation")
     if not len(points):
         return {"max": 0.0, "mean": 0.0, "n_samples": 0.0}
-    distances = np.sqrt(_nearest(np.asarray(points, dtype=np.float64).reshape(-1, 3), target)[0])
+    distances = exact_distance(np.asarray(points, dtype=np.float64).reshape(-1, 3), target)[0]
     return {"max": float(distances.max()), "mean": float(distances.mean()), "n_samples": float(len(distances))}
 
 
-def _nearest(points: np.ndarray, target: Mesh) -> tuple[np.ndarray, np.ndarray]:
-    """(squared distances, nearest points) of ``points`` on ``target``'s faces."""
+def exact_distance(points: np.ndarray, mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """((n,) distances, (n, 3) nearest points) of ``points`` on ``mesh``'s faces: libigl's exact point-to-triangle
+    distance over an AABB tree, on every core."""
     import igl
 
     squared, _, closest = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
-                                                          np.ascontiguousarray(target.vertices, dtype=np.float64),
-                                                          np.ascontiguousarray(target.faces, dtype=np.int64))
-    return np.asarray(squared).ravel(), np.asarray(closest)
-
+                                                          np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+                                                          np.ascontiguousarray(mesh.faces, dtype=np.int64))
+    return np.sqrt(np.asarray(squared).ravel()), np.asarray(closest)

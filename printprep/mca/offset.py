@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from printprep.analysis.deviation import exact_distance
 from printprep.errors import InputError
 from printprep.mesh import Mesh
 
@@ -74,10 +75,7 @@ def surface_distance(mesh: Mesh, points: np.ndarray) -> np.ndarray:
     """(n,) the exact distance from each point to ``mesh``'s faces (libigl's AABB tree): unlike
     ``analysis.deviation.point_mesh_distance``, exact on meshes with long faces beside short ones (a
     relief's walls and the faces bridging a depth jump), which that one only bounds from above."""
-    import igl
-
-    v, f = _compact(mesh)
-    return np.sqrt(igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64), v, f)[0])
+    return exact_distance(points, Mesh(*_compact(mesh)))[0]
 
 
 def _compact(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
