@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from printprep.errors import InputError
-from printprep.io import read_input
+from printprep.io import WRITE_EXTENSIONS, read_input, write_mesh
+from printprep.mesh import Mesh
 
 from conftest import EXAMPLE, MESHES
 
@@ -96,16 +98,31 @@ def _run(*args: str) -> tuple[subprocess.CompletedProcess, float, float]:
 
 
 @pytest.fixture(scope="module")
-def baseline_s() -> float:
-    """How long `printprep info` on the bundled kitten takes here (the interpreter's start and the imports, and
-    reading 5,210 points): the best of two runs. A refusal is measured against it, not against a fixed time,
-    so that a slower machine does not fail it and a faster one does not hide a slow refusal."""
-    times = []
-    for _ in range(2):
-        t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "printprep", "info", str(EXAMPLE)], capture_output=True, text=True, check=True, timeout=120)
-        times.append(time.perf_counter() - t)
-    return min(times)
+def baseline_s(tmp_path_factory) -> Callable[[str], float]:
+    """How long `printprep info` takes here on a small valid file read by the same reader as ``suffix`` (the
+    interpreter's start, the imports that reader needs, and the read): the best of two runs. Mesh formats
+    read a tetrahedron written in that format (an OBJ or a 3MF costs trimesh's import); cloud-only formats
+    read the bundled kitten (5,210 points). A refusal is measured against it, not against a fixed time, so
+    that a slower machine does not fail it and a faster one does not hide a slow refusal."""
+    folder = tmp_path_factory.mktemp("valid")
+    tetrahedron = Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float), np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]), "tet")
+    known: dict[str, float] = {}
+
+    def measure(suffix: str) -> float:
+        if suffix not in known:
+            path = EXAMPLE
+            if suffix in WRITE_EXTENSIONS:
+                path = folder / f"tet{suffix}"
+                write_mesh(tetrahedron, path)
+            times = []
+            for _ in range(2):
+                t = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "printprep", "info", str(path)], capture_output=True, text=True, check=True, timeout=120)
+                times.append(time.perf_counter() - t)
+            known[suffix] = min(times)
+        return known[suffix]
+
+    return measure
 
 
 @pytest.fixture(scope="module")
@@ -118,7 +135,7 @@ def baseline_mb() -> float:
 
 
 @pytest.mark.parametrize("name", sorted(LIARS))
-def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb: float, baseline_s: float) -> None:
+def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb: float, baseline_s: Callable[[str], float]) -> None:
     path = tmp_path / name
     LIARS[name](path)
     command = "validate" if name.endswith((".stl", ".obj", ".3mf")) else "info"
@@ -133,7 +150,8 @@ def test_a_lying_header_is_refused_in_one_line(tmp_path, name: str, baseline_mb:
     message = lines[:-1]
     assert code == "4", done.stderr
     assert len(message) == 1 and message[0].startswith("error:"), message
-    assert seconds < baseline_s + 1.0, (seconds, baseline_s)  # at most a second more than starting and reading a small cloud
+    baseline = baseline_s(path.suffix)
+    assert seconds < baseline + 1.0, (seconds, baseline)  # at most a second more than starting and reading a small file of its format
     assert peak_mb - baseline_mb < 300, (peak_mb, baseline_mb)
 
 
