@@ -8,6 +8,13 @@ the truth (dihedral angle over 30 degrees), in point spacings (sqrt(area / point
 surface, its mean distance (sigma) and its share of the total distance.
 
     .venv/bin/python benchmarks/edge_error.py --shapes cube angle --points 100000 --noise 0.0002
+    .venv/bin/python benchmarks/edge_error.py --shapes cube angle --points 100000 --noise 0.0002 --ideal
+
+``--ideal``: how far the meshed surface would be from the truth with ideal edges, the bound on what any
+treatment of the edges can give the MCA: the smoothed points within 1, 2 or 3 spacings of a sharp edge put on
+the truth (their nearest points on it), with and without exact points on the edges themselves (one per half
+spacing, the density that did best: one and two per spacing left the cube at 0.260 and 0.268 sigma, the angle
+block at 0.350 and 0.386), and every point put on the truth (the interpolation's own floor).
 """
 
 from __future__ import annotations
@@ -31,11 +38,39 @@ def edge_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray, chunk: int =
     return out
 
 
+def ideal(shape: str, truth, smoothed: np.ndarray, a: np.ndarray, b: np.ndarray, spacing: float, sigma: float) -> None:  # noqa: ANN001
+    """The rows of ``--ideal`` for one shape."""
+    import trimesh
+    from trimesh.proximity import closest_point
+
+    from printprep.mca import mesh_cloud
+
+    def distance(points: np.ndarray) -> float:
+        surface = trimesh.sample.sample_surface(mesh_cloud(points).mesh.to_trimesh(), 20_000, seed=3)[0]
+        return float(closest_point(truth, surface)[1].mean() / sigma)
+
+    count = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) * 0.5 / spacing)).astype(int)  # one per half spacing
+    along = np.concatenate([(np.arange(c) + 0.5) / c for c in count])
+    which = np.repeat(np.arange(len(a)), count)
+    on_edges = np.unique(np.round(a[which] + along[:, None] * (b - a)[which], 9), axis=0)
+    print(f"| {shape} | none | no | {distance(smoothed):.3f} |")
+    print(f"| {shape} | none | yes | {distance(np.vstack([smoothed, on_edges])):.3f} |")
+    near = edge_distance(smoothed, a, b) / spacing
+    for band in (1, 2, 3):
+        moved = smoothed.copy()
+        m = near < band
+        moved[m] = closest_point(truth, smoothed[m])[0]
+        print(f"| {shape} | within {band} spacings of an edge ({m.mean():.1%}) | no | {distance(moved):.3f} |")
+        print(f"| {shape} | within {band} spacings of an edge ({m.mean():.1%}) | yes | {distance(np.vstack([moved, on_edges])):.3f} |")
+    print(f"| {shape} | all | no | {distance(closest_point(truth, smoothed)[0]):.3f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--shapes", nargs="+", default=["cube", "angle"])
     ap.add_argument("--points", type=int, default=100_000)
     ap.add_argument("--noise", type=float, default=0.0002)
+    ap.add_argument("--ideal", action="store_true", help="the mean distance with ideal edges (see above) instead of the bands")
     args = ap.parse_args()
     import trimesh
     from trimesh.proximity import closest_point
@@ -43,8 +78,11 @@ def main() -> None:
     from printprep.mca import mesh_cloud
     from printprep.mca.smoothing import smooth_points
 
-    print("| shape | measured | band (spacings from an edge) | share of the surface or points | mean distance, sigma | share of the total |")
-    print("|---|---|---|---|---|---|")
+    if args.ideal:
+        print("| shape | points put on the truth | exact points on the edges | mean distance, sigma |\n|---|---|---|---|")
+    else:
+        print("| shape | measured | band (spacings from an edge) | share of the surface or points | mean distance, sigma | share of the total |")
+        print("|---|---|---|---|---|---|")
     for shape in args.shapes:
         truth = truth_mesh(shape)
         pts, _ = trimesh.sample.sample_surface(truth, args.points, seed=1)
@@ -56,6 +94,9 @@ def main() -> None:
         sharp = truth.face_adjacency_edges[truth.face_adjacency_angles > np.radians(30)]
         a, b = truth.vertices[sharp[:, 0]], truth.vertices[sharp[:, 1]]
         spacing = np.sqrt(truth.area / args.points)
+        if args.ideal:
+            ideal(shape, truth, smoothed, a, b, spacing, sigma)
+            continue
         surface = trimesh.sample.sample_surface(mesh, 20_000, seed=3)[0]
         chosen = smoothed[np.random.default_rng(4).choice(len(smoothed), 20_000, replace=False)]
         for what, probes in (("surface", surface), ("smoothed points", chosen)):
