@@ -281,8 +281,8 @@ def test_deviation_of_no_points_is_empty() -> None:
 
 
 def test_the_figures_drawn_in_two_processes_are_the_ones_one_draws(monkeypatch) -> None:
-    """``render_figures`` draws half of the figures in a forked child: the same PNGs, in the order asked, as
-    drawn one after the other here; and where the child fails, this process draws them."""
+    """``render_figures`` draws half of the views and colours half of the figures in forked children: the same PNGs,
+    in the order asked, as one process drawing each figure alone; and where the children fail, this process draws."""
     from printprep.errors import BackendError
     from printprep.mesh import Mesh
     from printprep.profiles import load_profile
@@ -295,7 +295,7 @@ def test_the_figures_drawn_in_two_processes_are_the_ones_one_draws(monkeypatch) 
     figures = {"views": {"title": "a sphere"}, "overhang": {"face_values": values, "cmap": "coolwarm", "vmin": 0, "vmax": 1},
                "thickness": {"face_values": values[::-1].copy(), "cmap": "RdYlGn"}}
     profile = load_profile("generic-fff")
-    one = pictures._draw(mesh, profile, figures)
+    one = {name: pictures._Drawing(mesh, profile, tuple(pictures.VIEWS), pictures.FIGURE_PX).figure(**options) for name, options in figures.items()}
     two = pictures.render_figures(mesh, profile, figures)
     assert list(two) == list(figures) and two == one and len(set(one.values())) == 3
 
@@ -308,3 +308,25 @@ def test_the_figures_drawn_in_two_processes_are_the_ones_one_draws(monkeypatch) 
 
     monkeypatch.setattr(pictures.backend, "Pending", Failing)
     assert pictures.render_figures(mesh, profile, figures) == one
+
+
+def test_each_pixel_of_a_view_shows_the_face_in_front() -> None:
+    """The drawing the figures are coloured from: seen from the top, the middle of a sphere is the face at its top
+    pole, every face drawn faces the viewer, and the corners outside the sphere show none."""
+    from printprep.mesh import Mesh, face_normals
+    from printprep.report import pictures
+
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=20.0)
+    mesh = Mesh(np.asarray(sphere.vertices), np.asarray(sphere.faces), "sphere")
+    drawing = pictures._Drawing(mesh, None, ("top",), (400, 400), bar_place=False)
+    numbers, shade = drawing.draw(("top",))["top"]
+    assert numbers.shape[0] > 100 and numbers.shape[1] > 100
+    drawn = np.unique(numbers[numbers >= 0])
+    assert len(drawn) > 0.4 * len(mesh.faces)  # about the upper half, all of it seen
+    assert (face_normals(mesh.vertices, mesh.faces)[drawn, 2] > 0).all()
+    middle = numbers[numbers.shape[0] // 2, numbers.shape[1] // 2]
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    pole = np.argmax(centroids[:, 2])
+    assert np.linalg.norm(centroids[middle, :2] - centroids[pole, :2]) < 2.0  # within a face or two of the pole (faces 1.5 mm)
+    assert (numbers[[0, 0, -1, -1], [0, -1, 0, -1]] == -1).all()
+    assert shade[pole] > 0.99
