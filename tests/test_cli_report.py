@@ -280,6 +280,24 @@ def test_deviation_of_no_points_is_empty() -> None:
     assert d.shape == (0,)
 
 
+def test_the_deviation_from_the_scan_is_exact() -> None:
+    """The report's deviation: each point's exact distance to the surface (trimesh's closest point agrees), and a
+    mesh whose coordinates libigl must not see is measured by the numpy path instead of failing the report."""
+    from trimesh.proximity import closest_point
+
+    from printprep.analysis.deviation import deviation, point_mesh_distance
+    from printprep.mesh import Mesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=10.0)
+    mesh = Mesh(np.asarray(sphere.vertices), np.asarray(sphere.faces), "sphere")
+    points = np.random.default_rng(0).normal(size=(500, 3)) * 6.0
+    dev = deviation(mesh, points, tolerance_mm=0.5)
+    np.testing.assert_allclose(dev["distance_mm"], closest_point(sphere, points)[1], atol=1e-9)
+    assert dev["points_used"] == 500 and dev["max_mm"] == pytest.approx(dev["distance_mm"].max())
+    far = Mesh(mesh.vertices * 1e15, mesh.faces, "far")  # beyond the coordinate limit (1e15)
+    np.testing.assert_allclose(deviation(far, points * 1e15, tolerance_mm=0.5)["distance_mm"], point_mesh_distance(far, points * 1e15))
+
+
 def test_the_figures_drawn_in_two_processes_are_the_ones_one_draws(monkeypatch) -> None:
     """``render_figures`` draws half of the views and colours half of the figures in forked children: the same PNGs,
     in the order asked, as one process drawing each figure alone; and where the children fail, this process draws."""

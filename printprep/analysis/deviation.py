@@ -120,11 +120,19 @@ def point_mesh_distance(mesh: Mesh, points: np.ndarray, *, neighbours: int = NEI
 
 
 def deviation(mesh: Mesh, points_mm: np.ndarray, *, tolerance_mm: float, max_points: int = MAX_POINTS, seed: int = 0) -> dict[str, Any]:
-    """Point-to-surface distances for up to ``max_points`` cloud points (a fixed random subset)."""
-    pts = np.asarray(points_mm, dtype=float)
+    """Point-to-surface distances for up to ``max_points`` cloud points (a fixed random subset): exact, by libigl
+    (``exact_distance``; 20k points to an 83k-face part 0.17-0.20 s, where ``point_mesh_distance`` took 1.1 s and
+    overstated a few by up to 2e-3 mm), or by ``point_mesh_distance`` for a mesh libigl must not be given."""
+    from printprep.errors import InputError
+
+    pts = np.asarray(points_mm, dtype=float).reshape(-1, 3)
     if len(pts) > max_points:
         pts = pts[np.sort(np.random.default_rng(seed).choice(len(pts), max_points, replace=False))]
-    dist = point_mesh_distance(mesh, pts)
+    try:
+        check_geometry(mesh, "deviation")
+        dist = exact_distance(pts, mesh)[0] if len(pts) else np.zeros(0)
+    except InputError:  # no faces, or coordinates out of range: the numpy measure
+        dist = point_mesh_distance(mesh, pts)
     return {
         "points_used": int(len(pts)),
         "points": pts,
