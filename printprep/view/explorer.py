@@ -91,6 +91,10 @@ class Explorer:
         self._proc = ctx.Process(target=_engine, args=(child, self.source, self.factor, self.max_points, self.voxel), name="printprep-view-engine")
         self._proc.start()
         child.close()
+        # what a request needs in this process (parse_alpha, uses_solid), loaded while the engine reads the input:
+        # loaded on the first move instead, it held that move 0.3-0.6 s (printprep view's command line has it already)
+        import printprep.mca.algorithm  # noqa: F401
+
         with self._lock:
             self._queue.append(self._new_job("auto", True, "prepare"))
         self._worker.start()
