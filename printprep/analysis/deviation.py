@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from printprep.backend import check_geometry
+from printprep.errors import InputError
 from printprep.mesh import Mesh, face_areas
 
 __all__ = ["deviation", "point_mesh_distance", "point_triangle_distance", "one_sided_distance", "surface_samples", "points_distance", "exact_distance"]
@@ -123,8 +124,6 @@ def deviation(mesh: Mesh, points_mm: np.ndarray, *, tolerance_mm: float, max_poi
     """Point-to-surface distances for up to ``max_points`` cloud points (a fixed random subset): exact, by libigl
     (``exact_distance``; 20k points to an 83k-face part 0.17-0.20 s, where ``point_mesh_distance`` took 1.1 s and
     overstated a few by up to 2e-3 mm), or by ``point_mesh_distance`` for a mesh libigl must not be given."""
-    from printprep.errors import InputError
-
     pts = np.asarray(points_mm, dtype=float).reshape(-1, 3)
     if len(pts) > max_points:
         pts = pts[np.sort(np.random.default_rng(seed).choice(len(pts), max_points, replace=False))]
