@@ -138,6 +138,7 @@ def mesh(
         steps = [f"{what} {res.stats[key]}" for key, what in (
             ("simplices_in_pockets", "carved in pockets"), ("simplices_in_creases", "carved in creases"),
             ("simplices_flipped", "flipped for a 2-manifold"), ("simplices_uncovered", "removed to uncover buried points"),
+            ("simplices_tunnelled", "changed to open notches to buried points"),
         ) if key in res.stats]
         how = "sealed by a minimum cut (unscanned openings)" if res.stats.get("sealed_by_cut") else "carved from outside at alpha"
         out.print(f"solid     {how}; {kind_of} {', '.join(steps)}")

@@ -64,7 +64,12 @@ from printprep.mca.tuning import (
     POCKET_ROUGHNESS,
     POCKET_RUNGS,
     REGION_SHARE,
+    REJOIN_RADIUS,
     SEAL_ROUGHNESS,
+    TUNNEL_BALL,
+    TUNNEL_DETOUR,
+    TUNNEL_MARGIN,
+    TUNNEL_ROUNDS,
     UNCOVER_DEPTH,
     UNCOVER_DEPTH_SPARSE,
     UNCOVER_FAR,
@@ -73,7 +78,7 @@ from printprep.mca.tuning import (
     UNCOVER_HEIGHT,
     UNCOVER_RADIUS,
 )
-from printprep.mca.uncover import uncover
+from printprep.mca.uncover import tunnels, uncover
 from printprep.mesh import Mesh
 
 __all__ = ["MCAResult", "Analysis", "analyse", "extract", "mesh_cloud", "uses_solid", "beside", "find_cut"]
@@ -446,13 +451,17 @@ def _solid(
     depth = (UNCOVER_DEPTH if dense or sealing else UNCOVER_DEPTH_SPARSE) * an.spacing
     uncovered = functools.partial(_uncovered, an, alpha=alpha, depth=depth, normals=normals)
     regions, covered = beside(functools.partial(solid_components, dual, mask), functools.partial(uncovered, mask))
-    mask, count, surface = covered
+    mask, count, surface, tunnelled = covered
+    if tunnelled:  # (the tunnels' repair may have parted or joined regions)
+        regions = solid_components(dual, mask)
     min_region = float(tri.size[mask].sum()) * REGION_SHARE if region_threshold is None else region_threshold
     if sealing and (rejoined := _rejoin(an, mask, regions, min_region, alpha, uncovered)) is not None:
         mask, regions, more_flips, count, surface, stats["regions_rejoined"] = rejoined
         flipped += more_flips
     mask, dropped = drop_small_regions(dual, mask, tri.size, min_region, components=regions)
     stats.update(simplices_flipped=flipped, simplices_uncovered=count, regions_dropped=dropped)
+    if tunnelled:
+        stats["simplices_tunnelled"] = tunnelled
     return mask, None if dropped else surface, stats
 
 
@@ -483,8 +492,21 @@ def _fill_behind(
 
 def _uncovered(
     an: Analysis, mask: np.ndarray, *, alpha: float, depth: float, normals: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, int, np.ndarray, int]:
+    """(``mask`` uncovered, simplices removed, its boundary facets: the surface, for when no region is dropped,
+    simplices changed by tunnels: if any, its regions may differ from ``mask``'s)."""
+    out, count, surface = _exposed(an, mask, alpha=alpha, depth=depth, normals=normals)
+    if an.tri.dim == 3 and normals is not None:
+        dug = _tunnel(an, out, surface, normals, functools.partial(_exposed, an, alpha=alpha, depth=depth, normals=normals), alpha)
+        if dug is not None:
+            return dug[0], count, dug[2], dug[1]
+    return out, count, surface, 0
+
+
+def _exposed(
+    an: Analysis, mask: np.ndarray, *, alpha: float, depth: float, normals: tuple[np.ndarray, np.ndarray] | None
 ) -> tuple[np.ndarray, int, np.ndarray]:
-    """(``mask`` uncovered, simplices removed, its boundary facets: the surface, for when no region is dropped)."""
+    """``uncover`` and ``_dig_out``: (``mask`` uncovered, simplices removed, its boundary facets)."""
     tri, out, count = an.tri, mask, 0
     if tri.dim == 3:  # a planar cloud samples an area: its inner points are meant to be inside
         out, count = uncover(tri, mask, depth=depth, min_radius=UNCOVER_RADIUS * an.spacing, max_height=UNCOVER_HEIGHT * alpha,
@@ -496,6 +518,53 @@ def _uncovered(
             surface = boundary_facets(tri, out)
         return out, count, surface
     return out, count, boundary_facets(tri, out)
+
+
+def _tunnel(
+    an: Analysis, mask: np.ndarray, faces: np.ndarray, normals: tuple[np.ndarray, np.ndarray],
+    exposed: Callable[[np.ndarray], tuple[np.ndarray, int, np.ndarray]], alpha: float,
+) -> tuple[np.ndarray, int, np.ndarray] | None:
+    """``mask`` (whose boundary facets are ``faces``) with a tunnel dug from each sample still buried deeper than
+    ``_dig_out``'s reach to the outside (``uncover.tunnels``), then repaired and uncovered again: (solid, simplices
+    changed, its boundary facets), or None if nothing was buried that deep or the tunnels brought no sample closer.
+
+    In an acute notch ``uncover``'s tents stop where every vertex of the simplices over a buried sample lies on the
+    surface; there the solid is opened round the sample and the 2-manifold repair closes it again. A round is kept
+    only if fewer samples are left that deep and the deepest is less deep; up to TUNNEL_ROUNDS. Not when more than
+    the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
+    unscanned, noise of 0.02% of the diagonal, farthest point (% of the diagonal) the 20 mm cube at 92k points
+    0.61 -> 0.23, at 18k 0.47 -> 0.22; the dovetail block at 92k 0.88 -> 0.47, at 46k 1.23 -> 0.40 (surface p90
+    to the truth 0.034 -> 0.045); of 36 rows (six shapes, 18k-92k points, with and without noise) the others
+    did not change."""
+    from printprep.analysis.deviation import exact_distance
+
+    tri, n = an.tri, len(an.tri.coords)
+    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
+
+    def deep(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # the buried samples deeper than reach, and how deep
+        buried = np.ones(n, bool)
+        buried[faces.ravel()] = False
+        points = np.flatnonzero(buried)
+        depth = exact_distance(tri.coords[points], Mesh(tri.coords, faces))[0] if len(points) else np.zeros(0)
+        return points[depth > reach], depth[depth > reach]
+
+    targets, depth = deep(faces)
+    if len(targets) == 0 or (depth > reach / UNCOVER_FAR).sum() > FIDELITY_MAX_SHARE * n:  # (off the surface: a blob)
+        return None
+    an.star = VertexStar(tri) if an.star is None else an.star
+    start, dug = mask, None
+    for _ in range(TUNNEL_ROUNDS):
+        remove = tunnels(tri, mask, targets, depth, normals, ball=TUNNEL_BALL, margin=TUNNEL_MARGIN * an.spacing / tri.scale,
+                         detour=TUNNEL_DETOUR, star=an.star)
+        trial, _ = make_manifold(tri, an.dual, mask & ~remove, alpha=alpha, carved=False, star=an.star)
+        out, _, surface = exposed(trial)
+        left, left_depth = deep(surface)
+        if len(left) >= len(targets) or (len(left) and left_depth.max() >= depth.max()):
+            break
+        mask, dug, targets, depth = out, (out, surface), left, left_depth
+        if len(left) == 0:
+            break
+    return None if dug is None else (dug[0], int((dug[0] != start).sum()), dug[1])
 
 
 def _dig_out(
@@ -555,17 +624,21 @@ def _dig_out(
 
 def _rejoin(
     an: Analysis, mask: np.ndarray, regions: tuple[int, np.ndarray], min_region: float, alpha: float,
-    uncovered: Callable[[np.ndarray], tuple[np.ndarray, int, np.ndarray]],
+    uncovered: Callable[[np.ndarray], tuple[np.ndarray, int, np.ndarray, int]],
 ) -> tuple[np.ndarray, tuple[int, np.ndarray], int, int, np.ndarray, int] | None:
     """The small regions a tetrahedron away from the part joined back to it, or None if none could be.
 
     The cut trims the tip of a knife edge (two faces meeting at 45 degrees) and the 2-manifold repair then
     parts it from the solid by a layer of tetrahedra: a small region, dropped with the scanned points on it (a
     block with dovetail slots, 100k points: 18 points 1.04% of the diagonal off). Here every empty
-    tetrahedron with a facet on the part, a vertex on a small region and a circumradius of at most a dense
-    cloud's alpha (DENSE_MULTIPLE spacings) is filled and the solid repaired and uncovered again; kept if fewer
-    small regions are left and no fewer points on the surface (the block: one of the three joined, the two
-    dropped hold no point off; farthest 0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off).
+    tetrahedron with a vertex on the part, a vertex on a small region and a circumradius of at most REJOIN_RADIUS
+    spacings is filled and the solid repaired and uncovered again; kept if fewer small regions are left and no
+    fewer points on the surface (the block: one of the three joined, the two dropped hold no point off; farthest
+    0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off). The cut also
+    parts flaps of a few tetrahedra from the rim of an opening, 3-5 spacings from the part, which no tetrahedron
+    with a facet on it reaches (the angle block, base unscanned, noise 0.02% of the diagonal: at 18k and 46k
+    points 6 points up to 1.36% and 1.15% of the diagonal off; with a vertex on the part and 6 spacings, 1.15%
+    and 0.14%; 12 spacings, 0.34% and 0.20%).
     (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
     tri = an.tri
     count, labels = regions
@@ -577,13 +650,14 @@ def _rejoin(
     part = int(np.argmax(volume))
     on_small = np.zeros(len(tri.coords), bool)
     on_small[tri.simplices[mask & small[np.maximum(labels, 0)]].ravel()] = True
-    across = np.where(tri.neighbors >= 0, labels[np.maximum(tri.neighbors, 0)], -1)
-    bridge = ~mask & ~tri.flat & (across == part).any(axis=1) & on_small[tri.simplices].any(axis=1)
-    bridge &= tri.radius <= DENSE_MULTIPLE * an.spacing  # a sampling step wide, not a span across a concavity
+    on_part = np.zeros(len(tri.coords), bool)
+    on_part[tri.simplices[mask & (labels == part)].ravel()] = True
+    bridge = ~mask & ~tri.flat & on_part[tri.simplices].any(axis=1) & on_small[tri.simplices].any(axis=1)
+    bridge &= tri.radius <= REJOIN_RADIUS * an.spacing  # a few sampling steps wide, not a span across a concavity
     if not bridge.any():
         return None
     trial, flipped = make_manifold(tri, an.dual, mask | bridge, alpha=alpha, carved=False, star=an.star)
-    out, n_uncovered, surface = uncovered(trial)
+    out, n_uncovered, surface, _ = uncovered(trial)
     after = solid_components(an.dual, out)
     left = int((np.bincount(after[1][out], weights=tri.size[out], minlength=after[0]) < min_region).sum())
 

@@ -16,6 +16,7 @@ __all__ = [
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
     "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS", "UNCOVER_FAR", "UNCOVER_FAR_SHARE", "UNCOVER_FAR_SAMPLE",
+    "TUNNEL_BALL", "TUNNEL_MARGIN", "TUNNEL_DETOUR", "TUNNEL_ROUNDS", "REJOIN_RADIUS",
 ]
 
 # -- the cloud (points.py) and the Delaunay step (delaunay.py) ------------------------------------
@@ -153,3 +154,12 @@ UNCOVER_DEPTH, UNCOVER_DEPTH_SPARSE, UNCOVER_HEIGHT, UNCOVER_RADIUS = 0.5, 1.0, 
 # base unscanned, carved at 128 spacings, 42k of 92k), which UNCOVER_FAR_SAMPLE of them tell when more than
 # UNCOVER_FAR_SHARE lie that far from every surface vertex (the true distances of all took 5 s there)
 UNCOVER_FAR, UNCOVER_FAR_SHARE, UNCOVER_FAR_SAMPLE = 0.5, 0.05, 2000
+# tunnels (uncover.tunnels): the simplices outside the part within TUNNEL_BALL x a buried sample's depth of it,
+# outside by more than TUNNEL_MARGIN spacings (the scan's noise tilts the tangent planes); a path through the
+# others costs TUNNEL_DETOUR each. Tuned on the cube and the dovetail block (92k, noise 0.02%): a ball of 1.5 left
+# 41 points off the dovetail, 3 left 33 (without paths, which most of all brought it to none), margin 0 41, 0.3 24
+TUNNEL_BALL, TUNNEL_MARGIN, TUNNEL_DETOUR = 3.0, 0.3, 20.0
+TUNNEL_ROUNDS = 3  # while each leaves fewer samples that deep, and the deepest less deep
+# a small region the sealed solid's repair parted from the part is joined back through empty tetrahedra of
+# circumradius at most REJOIN_RADIUS spacings (algorithm._rejoin; was DENSE_MULTIPLE: the angle block's flaps)
+REJOIN_RADIUS = 12.0

@@ -3,17 +3,23 @@
 Takes a solid whose boundary is a closed 2-manifold; removes boundary simplices that bridge over a
 buried sample, each removal replacing one face by the three through the sample: the boundary stays
 a closed 2-manifold, and no region is split (``regions.drop_small_regions(components=...)`` relies on it).
+``tunnels`` finds the simplices between a sample buried deep in a notch and the outside, for the caller to
+remove and repair (``algorithm._tunnel``): no tent reaches a sample under a layer of simplices whose vertices
+all lie on the surface.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from printprep.mca.boundary import boundary_simplices, distinct, facet_size, open_facets
 from printprep.mca.delaunay import FACET_OTHERS, Triangulation
+from printprep.mca.manifold_repair import VertexStar
 
-__all__ = ["uncover"]
+__all__ = ["uncover", "tunnels"]
 
 
 def _ray_hits(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -129,3 +135,51 @@ def uncover(
         nxt = nb_all[go].ravel()
         cand = np.unique(np.concatenate([cand[~chosen], nxt[nxt >= 0]]))
     return solid, removed
+
+
+def tunnels(
+    tri: Triangulation, solid: np.ndarray, targets: np.ndarray, depth: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *,
+    ball: float, margin: float, detour: float, star: VertexStar,
+) -> np.ndarray:
+    """(t,) bool: the solid simplices between each buried sample of ``targets`` and the outside.
+
+    Round a target, within ``ball`` x its ``depth`` (its distance to the surface, normalised units), the
+    solid simplices that lie outside the part: the centroid is over the (outward) tangent plane of every
+    vertex with a normal by more than -``margin``, and of one by more than ``margin`` (normalised units).
+    Filling an acute notch, a simplex spans its two walls and lies outside both; under a wall it lies
+    inside that wall's plane, even where the solid reaches past the other's. Those enclosed by the solid
+    would only be filled again as a void, so each target also gets the cheapest path of simplices from its
+    own to one with an open facet, through the simplices round it, each costing 1 if it lies outside and
+    ``detour`` if not. (The 20 mm cube with its base unscanned and noise: its letters' acute corners.)
+    ``star``: the triangulation's VertexStar.
+    """
+    s, nb = tri.simplices, tri.neighbors
+    x, (normal, has) = tri.coords, normals
+    closed = np.asarray(np.where(nb >= 0, solid[np.maximum(nb, 0)], False).all(axis=1))
+    points = cKDTree(x)
+    out = np.zeros(len(s), bool)
+    local = np.full(len(s), -1)
+    for p, reach in zip(targets, depth, strict=True):
+        cand = star.tets(np.asarray(points.query_ball_point(x[p], ball * reach), np.int64))
+        cand = cand[solid[cand]]
+        corners = s[cand]
+        rise = np.einsum("tkj,tkj->tk", x[corners].mean(axis=1)[:, None] - x[corners], normal[corners])
+        known = has[corners]
+        outside = ((rise > -margin) | ~known).all(axis=1) & ((rise > margin) & known).any(axis=1)
+        local[cand] = np.arange(len(cand))
+        across = nb[cand]
+        row, col = np.nonzero((across >= 0) & (local[np.maximum(across, 0)] >= 0))
+        to = local[across[row, col]]
+        graph = csr_matrix((np.where(outside, 1.0, detour)[to], (row, to)), shape=(len(cand), len(cand)))
+        local[cand] = -1
+        start, ends = np.flatnonzero((corners == p).any(axis=1)), np.flatnonzero(~closed[cand])
+        out[cand[outside]] = True
+        if len(start) == 0 or len(ends) == 0:
+            continue
+        cost, previous, _ = dijkstra(graph, indices=start, min_only=True, return_predecessors=True)
+        k = int(ends[np.argmin(cost[ends])])
+        if np.isfinite(cost[k]):
+            while k >= 0:  # (a start's predecessor is negative)
+                out[cand[k]] = True
+                k = int(previous[k])
+    return out
