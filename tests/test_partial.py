@@ -33,9 +33,16 @@ def _cut_flat(tm: trimesh.Trimesh, up: int, level: float) -> float:
     return float(truth.trim_by_plane(normal, level).volume())
 
 
-def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> None:
+def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> dict:
+    """The partial-scan bars on ``pts`` meshed by default, sealed by the cut; returns the mesh's stats."""
+    stats = _check_closed(tm, up, pts)
+    assert stats.get("sealed_by_cut"), stats
+    return stats
+
+
+def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> dict:
+    """The partial-scan bars on ``pts`` meshed by default (sealed or carved); returns the mesh's stats."""
     res = mesh_cloud(pts)
-    assert res.stats.get("sealed_by_cut"), res.stats
     val = validate(res.mesh)
     assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
     assert res.mesh.to_manifold()[1] == "NoError"
@@ -47,6 +54,7 @@ def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> None:
     sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
     _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
     assert np.quantile(to_truth, 0.9) < 0.003 * diag
+    return res.stats
 
 
 @pytest.mark.parametrize("noise", [0.0, 0.0002])
@@ -94,6 +102,24 @@ def test_the_samples_in_the_corners_of_acute_notches_are_dug_out() -> None:
     before they were dug out (0.24% now)."""
     tm = dovetail_block()
     _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, noise=0.0002))
+
+
+def test_the_samples_under_a_notch_filled_to_the_surface_are_reached_by_tunnels() -> None:
+    """At 46k noisy points the dovetails' corners are filled by tetrahedra whose vertices all lie on the surface,
+    which no tent of uncover removes: 337 points were up to 1.23% of the diagonal under the surface. Tunnels
+    from each to the outside, repaired, reach them (0.40%). (This cloud is dense enough to be carved.)"""
+    tm = dovetail_block()
+    stats = _check_closed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002))
+    assert stats.get("simplices_tunnelled", 0) > 0, stats
+
+
+def test_the_flaps_the_cut_parts_from_the_rim_of_an_opening_are_joined_back() -> None:
+    """The angle block, noisy, its base unscanned: the sealed solid's repair parted flaps of a few tetrahedra
+    from the rim, 3-5 spacings from the part, and dropping them left 6 scanned points up to 1.15% of the
+    diagonal off (0.20% joined)."""
+    tm = read_mesh(MESHES / "trimesh_angle_block.STL")[0].to_trimesh()
+    stats = _check_sealed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002))
+    assert stats.get("regions_rejoined", 0) > 0, stats
 
 
 def test_a_mug_with_its_bottom_unscanned_keeps_its_floor() -> None:

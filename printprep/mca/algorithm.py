@@ -68,6 +68,7 @@ from printprep.mca.tuning import (
     SEAL_ROUGHNESS,
     TUNNEL_BALL,
     TUNNEL_DETOUR,
+    TUNNEL_GROWTH,
     TUNNEL_MARGIN,
     TUNNEL_ROUNDS,
     UNCOVER_DEPTH,
@@ -530,8 +531,11 @@ def _tunnel(
 
     In an acute notch ``uncover``'s tents stop where every vertex of the simplices over a buried sample lies on the
     surface; there the solid is opened round the sample and the 2-manifold repair closes it again. A round is kept
-    only if fewer samples are left that deep and the deepest is less deep; up to TUNNEL_ROUNDS. Not when more than
-    the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
+    if it leaves fewer samples that deep or the deepest less deep, and neither more nor deeper; up to TUNNEL_ROUNDS.
+    A sample a round left as deep gets twice the ball in the next (up to TUNNEL_GROWTH times) and every simplex
+    round it removed too: the repair then joins it to the surface by a tent (with Gmsh's tetrahedra the dovetail
+    block at 46k points kept one sample 0.51% of the diagonal under its surface, the repair filling its path
+    back). Not when more than the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
     unscanned, noise of 0.02% of the diagonal, farthest point (% of the diagonal) the 20 mm cube at 92k points
     0.61 -> 0.23, at 18k 0.47 -> 0.22; the dovetail block at 92k 0.88 -> 0.47, at 46k 1.23 -> 0.40 (surface p90
     to the truth 0.034 -> 0.045); of 36 rows (six shapes, 18k-92k points, with and without noise) the others
@@ -553,17 +557,26 @@ def _tunnel(
         return None
     an.star = VertexStar(tri) if an.star is None else an.star
     start, dug = mask, None
+    ball = np.full(n, TUNNEL_BALL)
     for _ in range(TUNNEL_ROUNDS):
-        remove = tunnels(tri, mask, targets, depth, normals, ball=TUNNEL_BALL, margin=TUNNEL_MARGIN * an.spacing / tri.scale,
+        remove = tunnels(tri, mask, targets, depth, normals, ball=ball[targets], margin=TUNNEL_MARGIN * an.spacing / tri.scale,
                          detour=TUNNEL_DETOUR, star=an.star)
+        if len(grown := targets[ball[targets] > TUNNEL_BALL]):  # left as deep by a round: also every simplex round it
+            remove[an.star.tets(grown)] = True
         trial, _ = make_manifold(tri, an.dual, mask & ~remove, alpha=alpha, carved=False, star=an.star)
         out, _, surface = exposed(trial)
         left, left_depth = deep(surface)
-        if len(left) >= len(targets) or (len(left) and left_depth.max() >= depth.max()):
+        before = np.zeros(n)
+        before[targets] = depth
+        stuck = left[left_depth >= before[left]]  # (a sample that was not a target is not stuck: it went deeper)
+        deepest = left_depth.max() if len(left) else 0.0
+        if (len(left) < len(targets) or deepest < depth.max()) and len(left) <= len(targets) and deepest <= depth.max():
+            mask, dug, targets, depth = out, (out, surface), left, left_depth
+            if len(left) == 0:
+                break
+        elif len(stuck) == 0 or ball[stuck].max() >= TUNNEL_BALL * TUNNEL_GROWTH:
             break
-        mask, dug, targets, depth = out, (out, surface), left, left_depth
-        if len(left) == 0:
-            break
+        ball[stuck] = np.minimum(2 * ball[stuck], TUNNEL_BALL * TUNNEL_GROWTH)
     return None if dug is None else (dug[0], int((dug[0] != start).sum()), dug[1])
 
 

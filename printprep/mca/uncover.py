@@ -139,11 +139,11 @@ def uncover(
 
 def tunnels(
     tri: Triangulation, solid: np.ndarray, targets: np.ndarray, depth: np.ndarray, normals: tuple[np.ndarray, np.ndarray], *,
-    ball: float, margin: float, detour: float, star: VertexStar,
+    ball: np.ndarray, margin: float, detour: float, star: VertexStar,
 ) -> np.ndarray:
     """(t,) bool: the solid simplices between each buried sample of ``targets`` and the outside.
 
-    Round a target, within ``ball`` x its ``depth`` (its distance to the surface, normalised units), the
+    Round a target, within its ``ball`` x its ``depth`` (its distance to the surface, normalised units), the
     solid simplices that lie outside the part: the centroid is over the (outward) tangent plane of every
     vertex with a normal by more than -``margin``, and of one by more than ``margin`` (normalised units).
     Filling an acute notch, a simplex spans its two walls and lies outside both; under a wall it lies
@@ -159,8 +159,8 @@ def tunnels(
     points = cKDTree(x)
     out = np.zeros(len(s), bool)
     local = np.full(len(s), -1)
-    for p, reach in zip(targets, depth, strict=True):
-        cand = star.tets(np.asarray(points.query_ball_point(x[p], ball * reach), np.int64))
+    for p, reach in zip(targets, depth * ball, strict=True):
+        cand = star.tets(np.asarray(points.query_ball_point(x[p], reach), np.int64))
         cand = cand[solid[cand]]
         corners = s[cand]
         rise = np.einsum("tkj,tkj->tk", x[corners].mean(axis=1)[:, None] - x[corners], normal[corners])
