@@ -532,10 +532,11 @@ def _tunnel(
     In an acute notch ``uncover``'s tents stop where every vertex of the simplices over a buried sample lies on the
     surface; there the solid is opened round the sample and the 2-manifold repair closes it again. A round is kept
     if it leaves fewer samples that deep or the deepest less deep, and neither more nor deeper; up to TUNNEL_ROUNDS.
-    A sample a round left as deep gets twice the ball in the next (up to TUNNEL_GROWTH times) and every simplex
-    round it removed too: the repair then joins it to the surface by a tent (with Gmsh's tetrahedra the dovetail
-    block at 46k points kept one sample 0.51% of the diagonal under its surface, the repair filling its path
-    back). Not when more than the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
+    A sample a round left as deep gets twice the ball in the next (up to TUNNEL_GROWTH times), and if it is off
+    the surface (farther than the fidelity tolerance) every simplex round it is removed too: the repair then joins
+    it to the surface by a tent (with Gmsh's tetrahedra the dovetail block at 46k points kept one sample 0.52% of
+    the diagonal under its surface, the repair filling its path back; 0.45% so. Removing the stars of all the
+    samples left as deep, 0.25%, but the repair carved 80 mm^3 round two of them: surface p90 0.046 -> 0.14%). Not when more than the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
     unscanned, noise of 0.02% of the diagonal, farthest point (% of the diagonal) the 20 mm cube at 92k points
     0.61 -> 0.23, at 18k 0.47 -> 0.22; the dovetail block at 92k 0.88 -> 0.47, at 46k 1.23 -> 0.40 (surface p90
     to the truth 0.034 -> 0.045); of 36 rows (six shapes, 18k-92k points, with and without noise) the others
@@ -561,7 +562,7 @@ def _tunnel(
     for _ in range(TUNNEL_ROUNDS):
         remove = tunnels(tri, mask, targets, depth, normals, ball=ball[targets], margin=TUNNEL_MARGIN * an.spacing / tri.scale,
                          detour=TUNNEL_DETOUR, star=an.star)
-        if len(grown := targets[ball[targets] > TUNNEL_BALL]):  # left as deep by a round: also every simplex round it
+        if len(grown := targets[(ball[targets] > TUNNEL_BALL) & (depth > reach / UNCOVER_FAR)]):  # left as deep by a round, and off
             remove[an.star.tets(grown)] = True
         trial, _ = make_manifold(tri, an.dual, mask & ~remove, alpha=alpha, carved=False, star=an.star)
         out, _, surface = exposed(trial)
