@@ -7,7 +7,7 @@ its peers side by side, scored against the true solid.
 "Base unscanned": the samples below the ``--drop`` quantile (default 8%) along the up axis are removed,
 as for a part on a turntable. Scores (% of the bounding-box diagonal): shells and manifold3d status;
 volume against the true solid cut flat at the lowest scanned point (what an ideal flat seal holds) and
-against the whole solid; the 90th percentile of the distance from the output surface to the true one;
+against the whole solid; the 90th and 99th percentiles of the distance from the output surface to the true one;
 the scanned point farthest from the output surface. Peers (``--peers``): PyMeshLab's screened Poisson
 (depth 9, normals from 10 neighbours) and CGAL's alpha wrap (alpha = diagonal / 100), through PyMeshLab.
 Shapes: Spot and the 20 mm cube (tests/data), the angle block (tests/data), and shapes built in code
@@ -82,7 +82,7 @@ def score(mesh: Mesh, tm: trimesh.Trimesh, pts: np.ndarray, up: int) -> dict[str
     _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
     farthest = point_mesh_distance(mesh, pts).max()
     return {"status": status, "shells": shells, "vol_cut": abs(mesh.volume) / flat.volume(), "vol_all": abs(mesh.volume) / truth.volume(),
-            "p90": 100 * np.quantile(to_truth, 0.9) / diag, "farthest": 100 * farthest / diag}
+            "p90": 100 * np.quantile(to_truth, 0.9) / diag, "p99": 100 * np.quantile(to_truth, 0.99) / diag, "farthest": 100 * farthest / diag}
 
 
 def _pymeshlab(pts: np.ndarray, how: str, diag: float) -> Mesh:
@@ -115,8 +115,8 @@ def main() -> None:
     ap.add_argument("--peers", action="store_true", help="also screened Poisson and the alpha wrap")
     args = ap.parse_args()
     os.environ.setdefault("PRINTPREP_DELAUNAY", "qhull")
-    print("| shape | points | noise | method | s | status | shells | vol vs cut | vol vs whole | surface p90 % | farthest point % |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| shape | points | noise | method | s | status | shells | vol vs cut | vol vs whole | surface p90 % | surface p99 % | farthest point % |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.shapes:
         make, up = SHAPES[name]
         tm = make()
@@ -133,14 +133,14 @@ def main() -> None:
                     try:
                         mesh = _pymeshlab(pts, peer, tm.scale)
                     except Exception as exc:  # noqa: BLE001 - a peer that fails is a row too
-                        print(f"| {name} | {len(pts):,} | {noise:.2%} | {peer} | failed: {exc} |||||||", flush=True)
+                        print(f"| {name} | {len(pts):,} | {noise:.2%} | {peer} | failed: {exc} ||||||||", flush=True)
                         continue
                     _row(name, len(pts), noise, peer, time.perf_counter() - t, score(mesh, tm, pts, up))
 
 
 def _row(name: str, n: int, noise: float, label: str, seconds: float, s: dict[str, object]) -> None:
     print(f"| {name} | {n:,} | {noise:.2%} | {label} | {seconds:.1f} | {s['status']} | {s['shells']} | {s['vol_cut']:.1%} | "
-          f"{s['vol_all']:.1%} | {s['p90']:.3f} | {s['farthest']:.3f} |", flush=True)
+          f"{s['vol_all']:.1%} | {s['p90']:.3f} | {s['p99']:.3f} | {s['farthest']:.3f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from printprep.analysis.deviation import point_mesh_distance
 from printprep.io import read_cloud, read_mesh
-from printprep.mca import mesh_cloud
+from printprep.mca import MCAResult, mesh_cloud
 from printprep.validate import scan_check, validate
 
 from conftest import CLOUDS, MESHES, invoke
@@ -33,15 +33,15 @@ def _cut_flat(tm: trimesh.Trimesh, up: int, level: float) -> float:
     return float(truth.trim_by_plane(normal, level).volume())
 
 
-def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> dict:
-    """The partial-scan bars on ``pts`` meshed by default, sealed by the cut; returns the mesh's stats."""
-    stats = _check_closed(tm, up, pts)
-    assert stats.get("sealed_by_cut"), stats
-    return stats
+def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> MCAResult:
+    """The partial-scan bars on ``pts`` meshed by default, sealed by the cut; returns the result."""
+    res = _check_closed(tm, up, pts)
+    assert res.stats.get("sealed_by_cut"), res.stats
+    return res
 
 
-def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> dict:
-    """The partial-scan bars on ``pts`` meshed by default (sealed or carved); returns the mesh's stats."""
+def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> MCAResult:
+    """The partial-scan bars on ``pts`` meshed by default (sealed or carved); returns the result."""
     res = mesh_cloud(pts)
     val = validate(res.mesh)
     assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
@@ -54,7 +54,7 @@ def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> dict:
     sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
     _, to_truth, _ = trimesh.proximity.closest_point(tm, sample)
     assert np.quantile(to_truth, 0.9) < 0.003 * diag
-    return res.stats
+    return res
 
 
 @pytest.mark.parametrize("noise", [0.0, 0.0002])
@@ -104,13 +104,28 @@ def test_the_samples_in_the_corners_of_acute_notches_are_dug_out() -> None:
     _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, noise=0.0002))
 
 
-def test_the_samples_under_a_notch_filled_to_the_surface_are_reached_by_tunnels() -> None:
+def test_the_samples_under_a_notch_filled_to_the_surface_are_reached_by_tunnels(monkeypatch) -> None:
     """At 46k noisy points the dovetails' corners are filled by tetrahedra whose vertices all lie on the surface,
     which no tent of uncover removes: 337 points were up to 1.23% of the diagonal under the surface. Tunnels
-    from each to the outside, repaired, reach them (0.40%). (This cloud is dense enough to be carved.)"""
+    from each to the outside, repaired, reach them, and push no surface into the part: the 99th percentile of
+    its distance to the truth is no worse than without them (tunnels through the part's large inner tetrahedra
+    once made it 3.4%). (This cloud is dense enough to be carved.)"""
+    from printprep.mca import algorithm
+
     tm = dovetail_block()
-    stats = _check_closed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002))
-    assert stats.get("simplices_tunnelled", 0) > 0, stats
+    pts = _base_unscanned(tm, 2, 50_000, noise=0.0002)
+    res = _check_closed(tm, 2, pts)
+    assert res.stats.get("simplices_tunnelled", 0) > 0, res.stats
+
+    def p99(mesh) -> float:
+        sample, _ = trimesh.sample.sample_surface(mesh.to_trimesh(), 50_000, seed=3)
+        return float(np.quantile(trimesh.proximity.closest_point(tm, sample)[1], 0.99))
+
+    with_tunnels = p99(res.mesh)
+    monkeypatch.setattr(algorithm, "_tunnel", lambda *args: None)
+    without = mesh_cloud(pts)
+    assert point_mesh_distance(without.mesh, pts).max() > 0.005 * tm.scale  # what the tunnels are for
+    assert with_tunnels <= p99(without.mesh) * 1.05
 
 
 def test_the_flaps_the_cut_parts_from_the_rim_of_an_opening_are_joined_back() -> None:
@@ -118,7 +133,7 @@ def test_the_flaps_the_cut_parts_from_the_rim_of_an_opening_are_joined_back() ->
     from the rim, 3-5 spacings from the part, and dropping them left 6 scanned points up to 1.15% of the
     diagonal off (0.20% joined)."""
     tm = read_mesh(MESHES / "trimesh_angle_block.STL")[0].to_trimesh()
-    stats = _check_sealed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002))
+    stats = _check_sealed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002)).stats
     assert stats.get("regions_rejoined", 0) > 0, stats
 
 

@@ -68,6 +68,7 @@ from printprep.mca.tuning import (
     SEAL_ROUGHNESS,
     TUNNEL_BALL,
     TUNNEL_DETOUR,
+    TUNNEL_GAP,
     TUNNEL_GROWTH,
     TUNNEL_MARGIN,
     TUNNEL_ROUNDS,
@@ -541,44 +542,73 @@ def _tunnel(
     0.61 -> 0.23, at 18k 0.47 -> 0.22; the dovetail block at 92k 0.88 -> 0.47, at 46k 1.23 -> 0.40 (surface p90
     to the truth 0.034 -> 0.045); of 36 rows (six shapes, 18k-92k points, with and without noise) the others
     did not change."""
-    from printprep.analysis.deviation import exact_distance
+    from scipy.spatial import cKDTree
 
     tri, n = an.tri, len(an.tri.coords)
     reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
-
-    def deep(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # the buried samples deeper than reach, and how deep
-        buried = np.ones(n, bool)
-        buried[faces.ravel()] = False
-        points = np.flatnonzero(buried)
-        depth = exact_distance(tri.coords[points], Mesh(tri.coords, faces))[0] if len(points) else np.zeros(0)
-        return points[depth > reach], depth[depth > reach]
+    deep = functools.partial(_beyond, tri, reach=reach)
 
     targets, depth = deep(faces)
     if len(targets) == 0 or (depth > reach / UNCOVER_FAR).sum() > FIDELITY_MAX_SHARE * n:  # (off the surface: a blob)
         return None
     an.star = VertexStar(tri) if an.star is None else an.star
-    start, dug = mask, None
+    start, dug, now = mask, None, faces
     ball = np.full(n, TUNNEL_BALL)
+    given_up = np.zeros(n, bool)
+    samples = cKDTree(tri.coords)
     for _ in range(TUNNEL_ROUNDS):
-        remove = tunnels(tri, mask, targets, depth, normals, ball=ball[targets], margin=TUNNEL_MARGIN * an.spacing / tri.scale,
-                         detour=TUNNEL_DETOUR, star=an.star)
-        if len(grown := targets[(ball[targets] > TUNNEL_BALL) & (depth > reach / UNCOVER_FAR)]):  # left as deep by a round, and off
+        if not (live := ~given_up[targets]).any():
+            break
+        remove = tunnels(tri, mask, targets[live], depth[live], normals, ball=ball[targets[live]],
+                         margin=TUNNEL_MARGIN * an.spacing / tri.scale, detour=TUNNEL_DETOUR, star=an.star)
+        if len(grown := targets[live & (ball[targets] > TUNNEL_BALL) & (depth > reach / UNCOVER_FAR)]):  # left as deep, and off
             remove[an.star.tets(grown)] = True
         trial, _ = make_manifold(tri, an.dual, mask & ~remove, alpha=alpha, carved=False, star=an.star)
         out, _, surface = exposed(trial)
+        # a new face far from every sample spans the part's inside: the targets nearest such faces are given up
+        fresh = surface[_not_in(surface, now)]
+        gap, _ = samples.query(tri.coords[fresh].mean(axis=1))
+        if (hollow := gap > TUNNEL_GAP * an.spacing / tri.scale).any():
+            _, nearest = cKDTree(tri.coords[targets[live]]).query(tri.coords[fresh[hollow]].mean(axis=1))
+            given_up[targets[live][np.unique(nearest)]] = True
+            continue
         left, left_depth = deep(surface)
         before = np.zeros(n)
         before[targets] = depth
         stuck = left[left_depth >= before[left]]  # (a sample that was not a target is not stuck: it went deeper)
         deepest = left_depth.max() if len(left) else 0.0
         if (len(left) < len(targets) or deepest < depth.max()) and len(left) <= len(targets) and deepest <= depth.max():
-            mask, dug, targets, depth = out, (out, surface), left, left_depth
+            mask, dug, now, targets, depth = out, (out, surface), surface, left, left_depth
             if len(left) == 0:
                 break
         elif len(stuck) == 0 or ball[stuck].max() >= TUNNEL_BALL * TUNNEL_GROWTH:
             break
         ball[stuck] = np.minimum(2 * ball[stuck], TUNNEL_BALL * TUNNEL_GROWTH)
     return None if dug is None else (dug[0], int((dug[0] != start).sum()), dug[1])
+
+
+def _beyond(tri: Triangulation, faces: np.ndarray, *, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the samples farther than ``reach`` from the surface ``faces``, their distances), normalised units."""
+    from scipy.spatial import cKDTree
+
+    from printprep.analysis.deviation import exact_distance
+
+    on = np.zeros(len(tri.coords), bool)
+    on[faces.ravel()] = True
+    points = np.flatnonzero(~on)
+    if len(points):  # (only those farther than reach from every surface vertex can be)
+        gap, _ = cKDTree(tri.coords[on]).query(tri.coords[points], distance_upper_bound=reach)
+        points = points[~np.isfinite(gap)]
+    depth = exact_distance(tri.coords[points], Mesh(tri.coords, faces))[0] if len(points) else np.zeros(0)
+    return points[depth > reach], depth[depth > reach]
+
+
+def _not_in(faces: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """(m,) bool: the ``faces`` that are none of ``others`` (whatever their vertices' order)."""
+    both = np.sort(np.concatenate([faces, others]), axis=1)
+    _, which = np.unique(both, axis=0, return_inverse=True)
+    which = which.ravel()
+    return ~np.isin(which[: len(faces)], which[len(faces):])
 
 
 def _dig_out(
@@ -645,14 +675,17 @@ def _rejoin(
     The cut trims the tip of a knife edge (two faces meeting at 45 degrees) and the 2-manifold repair then
     parts it from the solid by a layer of tetrahedra: a small region, dropped with the scanned points on it (a
     block with dovetail slots, 100k points: 18 points 1.04% of the diagonal off). Here every empty
-    tetrahedron with a vertex on the part, a vertex on a small region and a circumradius of at most REJOIN_RADIUS
-    spacings is filled and the solid repaired and uncovered again; kept if fewer small regions are left and no
-    fewer points on the surface (the block: one of the three joined, the two dropped hold no point off; farthest
-    0.49%). Unbounded, tetrahedra 100 spacings wide filled the angle block's notches (23 points off). The cut also
-    parts flaps of a few tetrahedra from the rim of an opening, 3-5 spacings from the part, which no tetrahedron
-    with a facet on it reaches (the angle block, base unscanned, noise 0.02% of the diagonal: at 18k and 46k
-    points 6 points up to 1.36% and 1.15% of the diagonal off; with a vertex on the part and 6 spacings, 1.15%
-    and 0.14%; 12 spacings, 0.34% and 0.20%).
+    tetrahedron with a facet on the part, a vertex on a small region and a circumradius of at most a dense
+    cloud's alpha (DENSE_MULTIPLE spacings) is filled and the solid repaired and uncovered again; kept if fewer
+    small regions are left, no fewer points on the surface and no more off it (the block: one of the three
+    joined, the two dropped hold no point off; farthest 0.49%). Unbounded, tetrahedra 100 spacings wide filled
+    the angle block's notches (23 points off). The cut also parts flaps of a few tetrahedra from the rim of an
+    opening, 3-5 spacings from the part, which no tetrahedron with a facet on it reaches (the angle block, base
+    unscanned, noise 0.02% of the diagonal: at 18k and 46k points 6 points up to 1.36% and 1.15% of the diagonal
+    off): if the first fill leaves a small region or a point off, the tetrahedra with a vertex on the part up to
+    REJOIN_RADIUS spacings are tried too, and the fill leaving fewer points off is kept (the angle block 0.34%
+    and 0.20%; that fill alone joined the dovetail block's three at 17k points clean, but left 5 points up to
+    0.96% off, where the first leaves none).
     (mask, its regions, simplices flipped, uncovered, surface, regions joined)."""
     tri = an.tri
     count, labels = regions
@@ -666,22 +699,34 @@ def _rejoin(
     on_small[tri.simplices[mask & small[np.maximum(labels, 0)]].ravel()] = True
     on_part = np.zeros(len(tri.coords), bool)
     on_part[tri.simplices[mask & (labels == part)].ravel()] = True
-    bridge = ~mask & ~tri.flat & on_part[tri.simplices].any(axis=1) & on_small[tri.simplices].any(axis=1)
-    bridge &= tri.radius <= REJOIN_RADIUS * an.spacing  # a few sampling steps wide, not a span across a concavity
-    if not bridge.any():
-        return None
-    trial, flipped = make_manifold(tri, an.dual, mask | bridge, alpha=alpha, carved=False, star=an.star)
-    out, n_uncovered, surface, _ = uncovered(trial)
-    after = solid_components(an.dual, out)
-    left = int((np.bincount(after[1][out], weights=tri.size[out], minlength=after[0]) < min_region).sum())
+    across = np.where(tri.neighbors >= 0, labels[np.maximum(tri.neighbors, 0)], -1)
+    empty = ~mask & ~tri.flat & on_small[tri.simplices].any(axis=1)
+    tolerance = FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))
 
-    def on_surface(solid: np.ndarray, components: tuple[int, np.ndarray]) -> int:
-        kept, _ = drop_small_regions(an.dual, solid, tri.size, min_region, components=components)
-        return len(np.unique(boundary_facets(tri, kept)))
+    def kept(solid: np.ndarray, components: tuple[int, np.ndarray]) -> tuple[int, int]:  # (points on the surface, off it)
+        faces = boundary_facets(tri, drop_small_regions(an.dual, solid, tri.size, min_region, components=components)[0])
+        return len(np.unique(faces)), len(_beyond(tri, faces, reach=tolerance)[0])
 
-    if left >= int(small.sum()) or on_surface(out, after) < on_surface(mask, regions):
-        return None
-    return out, after, flipped, n_uncovered, surface, int(small.sum()) - left
+    before, best = kept(mask, regions), None
+    # first the tetrahedra with a facet on the part, a sampling step wide; then (if those leave a small region or a
+    # point off) those with a vertex on it, a few steps wide, not a span across a concavity
+    for bridge in (empty & (across == part).any(axis=1) & (tri.radius <= DENSE_MULTIPLE * an.spacing),
+                   empty & on_part[tri.simplices].any(axis=1) & (tri.radius <= REJOIN_RADIUS * an.spacing)):
+        if not bridge.any():
+            continue
+        trial, flipped = make_manifold(tri, an.dual, mask | bridge, alpha=alpha, carved=False, star=an.star)
+        out, n_uncovered, surface, _ = uncovered(trial)
+        after = solid_components(an.dual, out)
+        left = int((np.bincount(after[1][out], weights=tri.size[out], minlength=after[0]) < min_region).sum())
+        if left >= int(small.sum()):
+            continue
+        on, off = kept(out, after)
+        if on < before[0] or off > before[1] or (best is not None and off >= best[0]):
+            continue
+        best = off, (out, after, flipped, n_uncovered, surface, int(small.sum()) - left)
+        if left == 0 and off == 0:
+            break
+    return None if best is None else best[1]
 
 
 def _paper_shape(an: Analysis, alpha: float, hole_threshold: float, region_threshold: float | None) -> tuple[np.ndarray, None, dict[str, Any]]:

@@ -16,7 +16,7 @@ __all__ = [
     "FIDELITY_TOLERANCE", "FIDELITY_MAX_SHARE", "UNSCANNED_RADIUS", "ONE_VIEW_SHARE", "OPENING_SHARE", "SHELL_CELL", "SHELL_MAX_CELLS", "SHELL_BACK",
     "RELIEF_OUTSIDE", "RELIEF_HOLE", "RELIEF_LEFT_OUT", "RELIEF_VIEW_SPREAD", "RELIEF_VIEW_CANDIDATES", "RELIEF_FACING", "RELIEF_THIN_SAMPLES", "RELIEF_BACK_MM", "RELIEF_JITTER",
     "LATE_ROUND", "SLIVER_SHARE", "LARGE_EDGE", "UNCOVER_DEPTH", "UNCOVER_DEPTH_SPARSE", "UNCOVER_HEIGHT", "UNCOVER_RADIUS", "UNCOVER_FAR", "UNCOVER_FAR_SHARE", "UNCOVER_FAR_SAMPLE",
-    "TUNNEL_BALL", "TUNNEL_MARGIN", "TUNNEL_DETOUR", "TUNNEL_ROUNDS", "TUNNEL_GROWTH", "REJOIN_RADIUS",
+    "TUNNEL_BALL", "TUNNEL_MARGIN", "TUNNEL_DETOUR", "TUNNEL_ROUNDS", "TUNNEL_GROWTH", "TUNNEL_GAP", "REJOIN_RADIUS",
 ]
 
 # -- the cloud (points.py) and the Delaunay step (delaunay.py) ------------------------------------
@@ -161,6 +161,11 @@ UNCOVER_FAR, UNCOVER_FAR_SHARE, UNCOVER_FAR_SAMPLE = 0.5, 0.05, 2000
 TUNNEL_BALL, TUNNEL_MARGIN, TUNNEL_DETOUR = 3.0, 0.3, 20.0
 TUNNEL_ROUNDS = 6  # while each leaves fewer samples that deep, or the deepest less deep
 TUNNEL_GROWTH = 4.0  # the ball of a sample a round left as deep doubles, up to this many times
+# a round whose new faces include one whose centroid is farther than TUNNEL_GAP spacings from every sample spans
+# the part's inside: it is undone and tried again without the targets nearest such faces (the dovetail block at
+# 46k points with noise: new faces up to 38 spacings from a sample, surface p99 to the truth 0.43 -> 3.4%; the
+# cube's letters at 92k, none over 2.5)
+TUNNEL_GAP = 3.0
 # a small region the sealed solid's repair parted from the part is joined back through empty tetrahedra of
 # circumradius at most REJOIN_RADIUS spacings (algorithm._rejoin; was DENSE_MULTIPLE: the angle block's flaps)
 REJOIN_RADIUS = 12.0

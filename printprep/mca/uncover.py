@@ -143,14 +143,16 @@ def tunnels(
 ) -> np.ndarray:
     """(t,) bool: the solid simplices between each buried sample of ``targets`` and the outside.
 
-    Round a target, within its ``ball`` x its ``depth`` (its distance to the surface, normalised units), the
-    solid simplices that lie outside the part: the centroid is over the (outward) tangent plane of every
+    Round a target, of the solid simplices whose vertices all lie within its ``ball`` x its ``depth`` (its
+    distance to the surface, normalised units) of it, those that lie outside the part: the centroid is over the (outward) tangent plane of every
     vertex with a normal by more than -``margin``, and of one by more than ``margin`` (normalised units).
     Filling an acute notch, a simplex spans its two walls and lies outside both; under a wall it lies
     inside that wall's plane, even where the solid reaches past the other's. Those enclosed by the solid
     would only be filled again as a void, so each target also gets the cheapest path of simplices from its
-    own to one with an open facet, through the simplices round it, each costing 1 if it lies outside and
-    ``detour`` if not. (The 20 mm cube with its base unscanned and noise: its letters' acute corners.)
+    own to one with an open facet, through those simplices, each costing 1 if it lies outside and ``detour``
+    if not. (The 20 mm cube with its base unscanned and noise: its letters' acute corners. With every simplex
+    that had one vertex in the ball, paths ran through the part's large inner tetrahedra to the unscanned base:
+    the dovetail block, 46k points with noise, surface p99 to the truth 0.43 -> 3.4% of the diagonal; 0.30 so.)
     ``star``: the triangulation's VertexStar.
     """
     s, nb = tri.simplices, tri.neighbors
@@ -159,9 +161,13 @@ def tunnels(
     points = cKDTree(x)
     out = np.zeros(len(s), bool)
     local = np.full(len(s), -1)
+    in_ball = np.zeros(len(x), bool)
     for p, reach in zip(targets, depth * ball, strict=True):
-        cand = star.tets(np.asarray(points.query_ball_point(x[p], reach), np.int64))
-        cand = cand[solid[cand]]
+        inside = np.asarray(points.query_ball_point(x[p], reach), np.int64)
+        cand = star.tets(inside)
+        in_ball[inside] = True
+        cand = cand[solid[cand] & in_ball[s[cand]].all(axis=1)]
+        in_ball[inside] = False
         corners = s[cand]
         rise = np.einsum("tkj,tkj->tk", x[corners].mean(axis=1)[:, None] - x[corners], normal[corners])
         known = has[corners]
