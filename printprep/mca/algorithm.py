@@ -528,7 +528,8 @@ def _tunnel(
 ) -> tuple[np.ndarray, int, np.ndarray] | None:
     """``mask`` (whose boundary facets are ``faces``) with a tunnel dug from each sample still buried deeper than
     ``_dig_out``'s reach to the outside (``uncover.tunnels``), then repaired and uncovered again: (solid, simplices
-    changed, its boundary facets), or None if nothing was buried that deep or the tunnels brought no sample closer.
+    changed, its boundary facets), or None if no sample is off the surface (farther than the fidelity tolerance:
+    then the solid keeps to its scan, and closed clouds mesh as before) or the tunnels brought none closer.
 
     In an acute notch ``uncover``'s tents stop where every vertex of the simplices over a buried sample lies on the
     surface; there the solid is opened round the sample and the 2-manifold repair closes it again. A round is kept
@@ -549,7 +550,8 @@ def _tunnel(
     deep = functools.partial(_beyond, tri, reach=reach)
 
     targets, depth = deep(faces)
-    if len(targets) == 0 or (depth > reach / UNCOVER_FAR).sum() > FIDELITY_MAX_SHARE * n:  # (off the surface: a blob)
+    off = int((depth > reach / UNCOVER_FAR).sum())  # off the surface: farther than the fidelity tolerance
+    if off == 0 or off > FIDELITY_MAX_SHARE * n:  # (none: the solid keeps to its scan; too many: a blob)
         return None
     an.star = VertexStar(tri) if an.star is None else an.star
     start, dug, now = mask, None, faces
