@@ -16,7 +16,7 @@ from printprep.mca import MCAResult, mesh_cloud
 from printprep.validate import scan_check, validate
 
 from conftest import CLOUDS, MESHES, invoke
-from shapes import dovetail_block
+from shapes import dovetail_block, pipe
 
 
 def _base_unscanned(tm: trimesh.Trimesh, up: int, n: int, *, drop: float = 0.08, noise: float = 0.0, seed: int = 1) -> np.ndarray:
@@ -40,15 +40,17 @@ def _check_sealed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> MCAResult:
     return res
 
 
-def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray) -> MCAResult:
-    """The partial-scan bars on ``pts`` meshed by default (sealed or carved); returns the result."""
+def _check_closed(tm: trimesh.Trimesh, up: int, pts: np.ndarray, *, whole: bool = True) -> MCAResult:
+    """The partial-scan bars on ``pts`` meshed by default (sealed or carved); returns the result. ``whole``: the
+    missing part holds under 5% of the solid, so the bar on the whole volume applies too."""
     res = mesh_cloud(pts)
     val = validate(res.mesh)
     assert val.printable and val.metrics["shells"] == 1, [c.detail for c in val.failed]
     assert res.mesh.to_manifold()[1] == "NoError"
     assert scan_check(res.stats["fidelity"]).passed
     assert res.mesh.volume == pytest.approx(_cut_flat(tm, up, float(pts[:, up].min())), rel=0.03)
-    assert 0.95 * tm.volume <= res.mesh.volume <= 1.02 * tm.volume  # the missing 8% of the samples hold under 5% of the volume
+    if whole:  # (the missing 8% of the samples hold under 5% of the volume)
+        assert 0.95 * tm.volume <= res.mesh.volume <= 1.02 * tm.volume
     diag = tm.scale
     assert point_mesh_distance(res.mesh, pts).max() < 0.005 * diag
     sample, _ = trimesh.sample.sample_surface(res.mesh.to_trimesh(), 20000, seed=3)
@@ -135,6 +137,16 @@ def test_the_flaps_the_cut_parts_from_the_rim_of_an_opening_are_joined_back() ->
     tm = read_mesh(MESHES / "trimesh_angle_block.STL")[0].to_trimesh()
     stats = _check_sealed(tm, 2, _base_unscanned(tm, 2, 50_000, noise=0.0002)).stats
     assert stats.get("regions_rejoined", 0) > 0, stats
+
+
+def test_a_thin_wall_notched_at_its_unscanned_rim_by_carving_is_sealed_by_the_cut() -> None:
+    """A pipe with a 1.2 mm wall, its base unscanned, noisy: the alpha closes the rim, so the solid is carved,
+    and carving notches the wall's rim: 17 of 92k points up to 1.19% of the diagonal off, too few for the
+    verdict's share to refuse. Any point off has the cut tried, and its solid, with none off, stands. (The
+    missing base holds 8% of the pipe.)"""
+    tm = pipe()
+    res = _check_closed(tm, 2, _base_unscanned(tm, 2, 100_000, noise=0.0002), whole=False)
+    assert res.stats.get("sealed_after_carving") and res.stats["fidelity"]["points_off"] == 0, res.stats
 
 
 def test_a_mug_with_its_bottom_unscanned_keeps_its_floor() -> None:

@@ -276,7 +276,9 @@ def extract(
                    leaks=leaks)
     if seal is None and "fidelity" in built[3] and not (leaks and sealing):  # a leaking carve is a crust: the cut stands
         # The cut is for clouds with openings (they sealed only above DENSE_MULTIPLE spacings), and for clouds that
-        # carving sealed but whose scanned points it buried or dropped (a mug's floor with its bottom unscanned).
+        # carving sealed but whose scanned points it buried or dropped, however few (a mug's floor with its bottom
+        # unscanned; a pipe with a 1.2 mm wall, base unscanned, 92k points with noise: carving notched the wall's rim,
+        # 17 points up to 1.19% of the diagonal off, the cut none. Once, only more than FIDELITY_MAX_SHARE off).
         # Each is compared with the other method's solid, and the one that keeps more scanned points on its surface
         # stands; on a tie, the one with less surface spanning what was not scanned (a torus with its base unscanned:
         # both keep every point, carving bridges 32% of its surface, the cut 7%), then carving. A ball whose contact
@@ -287,7 +289,7 @@ def extract(
             other = _build(an, value, rule_name, solid_rule, False, proposed, hole_threshold, region_threshold, thickness, name, timings, say)
             if _fidelity_key(other) <= _fidelity_key(built):
                 built = other
-        elif not _faithful(built[3]["fidelity"]) and _planes_hold(an.tri):
+        elif built[3]["fidelity"]["points_off"] and _planes_hold(an.tri):
             other = _build(an, value, rule_name, solid_rule, True, None, hole_threshold, region_threshold, thickness, name, timings, say)
             if _fidelity_key(other) < _fidelity_key(built):
                 built = other
@@ -343,10 +345,6 @@ def _fidelity_key(built: tuple[Any, ...]) -> tuple[int, float]:
     """(scanned points off the surface, share of the surface spanning what was not scanned) of a ``_build``."""
     fid = built[3]["fidelity"]
     return int(fid["points_off"]), round(float(fid["unscanned_share"]), 3)
-
-
-def _faithful(fidelity: dict[str, Any]) -> bool:
-    return bool(fidelity["points_off"] <= FIDELITY_MAX_SHARE * fidelity["points"])
 
 
 def _planes_hold(tri: Triangulation) -> bool:
