@@ -12,7 +12,8 @@ the scanned point farthest from the output surface. Peers (``--peers``): PyMeshL
 (depth 9, normals from 10 neighbours) and CGAL's alpha wrap (alpha = diagonal / 100), through PyMeshLab.
 Shapes: Spot and the 20 mm cube (tests/data), the angle block (tests/data), and shapes built in code
 (a torus lying flat; a mug: a cylinder with a bore and a handle; a block with dovetail slots and a thin
-fin, tests/shapes.py).
+fin, tests/shapes.py); on request (``--shapes pipe box``, thin walls: the rules were not tuned on them),
+a pipe with a 1.2 mm wall standing on its end and an open box with 1 mm walls (tests/shapes.py).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from printprep.io import read_mesh  # noqa: E402
 from printprep.mca import mesh_cloud  # noqa: E402
 from printprep.mesh import Mesh  # noqa: E402
 
-from shapes import dovetail_block  # noqa: E402
+from shapes import cup, dovetail_block, pipe  # noqa: E402
 
 MESHES = ROOT / "tests" / "data" / "meshes"
 
@@ -59,6 +60,7 @@ SHAPES = {
     "mug": (_mug, 2),
     "dovetail": (dovetail_block, 2),
 }
+EXTRA = {"pipe": (pipe, 2), "box": (cup, 2)}
 
 
 def base_unscanned(tm: trimesh.Trimesh, up: int, n: int, drop: float, noise: float, seed: int = 1) -> np.ndarray:
@@ -108,7 +110,7 @@ def _peer(pts: np.ndarray, how: str, diag: float) -> tuple[np.ndarray, np.ndarra
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--shapes", nargs="*", default=list(SHAPES))
+    ap.add_argument("--shapes", nargs="*", default=list(SHAPES), choices=[*SHAPES, *EXTRA])
     ap.add_argument("--sizes", type=int, nargs="*", default=[20_000, 50_000])
     ap.add_argument("--noise", type=float, nargs="*", default=[0.0, 0.0002], help="Gaussian sigma, shares of the diagonal")
     ap.add_argument("--drop", type=float, default=0.08)
@@ -118,7 +120,7 @@ def main() -> None:
     print("| shape | points | noise | method | s | status | shells | vol vs cut | vol vs whole | surface p90 % | surface p99 % | farthest point % |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.shapes:
-        make, up = SHAPES[name]
+        make, up = {**SHAPES, **EXTRA}[name]
         tm = make()
         for n in args.sizes:
             for noise in args.noise:

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import trimesh
 
 from printprep.errors import BackendError, InputError
 from printprep.io import read_cloud
@@ -15,6 +16,7 @@ from printprep.mca import analyse, delaunay, mesh_cloud
 from printprep.mca.delaunay import delaunay_engine
 
 from conftest import EXAMPLE, invoke, surface_sample
+from shapes import dovetail_block
 
 # the tests that need TetGen or a loading Gmsh say so; the others (the allocator switches) run everywhere
 needs_tetgen = pytest.mark.skipif(importlib.util.find_spec("meshpy") is None, reason="MeshPy (printprep[tetgen]) is not installed")
@@ -85,6 +87,19 @@ def test_hxt_gives_the_same_solid(monkeypatch: pytest.MonkeyPatch, cloud: str) -
     a, b = _both(monkeypatch, pts, mesh_cloud, other="hxt")
     assert (a.delaunay, b.delaunay) == ("qhull", "hxt")
     assert a.alpha == b.alpha
+    assert set(map(tuple, _canonical(a.mesh.faces))) == set(map(tuple, _canonical(b.mesh.faces)))
+
+
+def test_hxt_gives_the_same_tunnelled_solid(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A partial scan whose solid is tunnelled to its buried samples (the dovetail block, base unscanned, noisy):
+    among the cheapest ends of a tunnel, the first in the engine's numbering was taken, and 13 of 557 tunnels
+    went another way (118 of 60k faces differed)."""
+    tm = dovetail_block()
+    pts, _ = trimesh.sample.sample_surface(tm, 50_000, seed=1)
+    pts = pts + np.random.default_rng(2).normal(scale=0.0002 * tm.scale, size=pts.shape)
+    pts = pts[pts[:, 2] > np.quantile(pts[:, 2], 0.08)]
+    a, b = _both(monkeypatch, pts, mesh_cloud, other="hxt")
+    assert a.stats.get("simplices_tunnelled", 0) > 0 and a.stats.get("simplices_tunnelled") == b.stats.get("simplices_tunnelled")
     assert set(map(tuple, _canonical(a.mesh.faces))) == set(map(tuple, _canonical(b.mesh.faces)))
 
 

@@ -187,7 +187,10 @@ def tunnels(
         if len(start) == 0 or len(ends) == 0:
             continue
         cost, previous, _ = dijkstra(graph, indices=start, min_only=True, return_predecessors=True)
-        k = int(ends[np.argmin(cost[ends])])
+        # the cheapest end; among ends as cheap (starts with an open facet cost 0), the one first by its vertices,
+        # which every engine numbers alike (by position in the list, the engine's numbering chose)
+        tied = ends[cost[ends] == cost[ends].min()]
+        k = int(tied[np.lexsort(np.sort(corners[tied], axis=1).T[::-1])[0]])
         if np.isfinite(cost[k]):
             while k >= 0:  # (a start's predecessor is negative)
                 out[cand[k]] = True
