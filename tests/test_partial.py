@@ -130,6 +130,16 @@ def test_the_samples_under_a_notch_filled_to_the_surface_are_reached_by_tunnels(
     assert with_tunnels <= p99(without.mesh) * 1.05
 
 
+def test_a_sample_buried_in_a_slots_acute_corner_under_the_cut_is_tunnelled_to() -> None:
+    """The lowest 5% unscanned, 19k noisy points: the cut's solid buried one sample in a slot's acute floor
+    corner, 0.715% of the diagonal deep. Its tunnel's second round opens the notch's air, whose faces lie 3.2
+    spacings from every sample, and the round was undone as if it had opened the part's inside; removing the
+    sample's whole star opened that, 25 spacings deep."""
+    tm = dovetail_block()
+    stats = _check_sealed(tm, 2, _base_unscanned(tm, 2, 20_000, drop=0.05, noise=0.0002)).stats
+    assert stats.get("simplices_tunnelled", 0) > 0, stats
+
+
 def test_the_flaps_the_cut_parts_from_the_rim_of_an_opening_are_joined_back() -> None:
     """The angle block, noisy, its base unscanned: the sealed solid's repair parted flaps of a few tetrahedra
     from the rim, 3-5 spacings from the part, and dropping them left 6 scanned points up to 1.15% of the

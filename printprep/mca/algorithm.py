@@ -533,7 +533,8 @@ def _tunnel(
     surface; there the solid is opened round the sample and the 2-manifold repair closes it again. A round is kept
     if it leaves fewer samples that deep or the deepest less deep, and neither more nor deeper; up to TUNNEL_ROUNDS.
     A sample a round left as deep gets twice the ball in the next (up to TUNNEL_GROWTH times), and if it is off
-    the surface (farther than the fidelity tolerance) every simplex round it is removed too: the repair then joins
+    the surface (farther than the fidelity tolerance) every simplex round it no wider than alpha is removed too (the
+    wider ones are the part's inside, 25 spacings deep in the dovetail block: the round was undone): the repair then joins
     it to the surface by a tent (with Gmsh's tetrahedra the dovetail block at 46k points kept one sample 0.52% of
     the diagonal under its surface, the repair filling its path back; 0.45% so. Removing the stars of all the
     samples left as deep, 0.25%, but the repair carved 80 mm^3 round two of them: surface p90 0.046 -> 0.14%). Not when more than the fidelity's share of the samples are off the surface (a blob). Measured by ``benchmarks/partial.py``: bases
@@ -562,7 +563,8 @@ def _tunnel(
         remove = tunnels(tri, mask, targets[live], depth[live], normals, ball=ball[targets[live]],
                          margin=TUNNEL_MARGIN * an.spacing / tri.scale, detour=TUNNEL_DETOUR, star=an.star)
         if len(grown := targets[live & (ball[targets] > TUNNEL_BALL) & (depth > reach / UNCOVER_FAR)]):  # left as deep, and off
-            remove[an.star.tets(grown)] = True
+            star = an.star.tets(grown)
+            remove[star[tri.radius[star] <= alpha]] = True  # (not the part's wide inner tetrahedra round it)
         trial, _ = make_manifold(tri, an.dual, mask & ~remove, alpha=alpha, carved=False, star=an.star)
         out, _, surface = exposed(trial)
         # a new face far from every sample spans the part's inside: the targets nearest such faces are given up

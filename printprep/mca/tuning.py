@@ -164,8 +164,10 @@ TUNNEL_GROWTH = 4.0  # the ball of a sample a round left as deep doubles, up to 
 # a round whose new faces include one whose centroid is farther than TUNNEL_GAP spacings from every sample spans
 # the part's inside: it is undone and tried again without the targets nearest such faces (the dovetail block at
 # 46k points with noise: new faces up to 38 spacings from a sample, surface p99 to the truth 0.43 -> 3.4%; the
-# cube's letters at 92k, none over 2.5)
-TUNNEL_GAP = 3.0
+# cube's letters at 92k, none over 2.5). At 3, the air in a slot's acute floor corner (the dovetail block, noisy,
+# the lowest 5% unscanned, 19k points: faces 3.18 spacings from a sample) stopped the round that freed its buried
+# sample, 0.715% of the diagonal off; the inside that wide rounds opened lay 25 spacings in
+TUNNEL_GAP = 5.0
 # a small region the sealed solid's repair parted from the part is joined back through empty tetrahedra of
 # circumradius at most REJOIN_RADIUS spacings (algorithm._rejoin; was DENSE_MULTIPLE: the angle block's flaps)
 REJOIN_RADIUS = 12.0
