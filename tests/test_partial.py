@@ -124,8 +124,9 @@ def test_the_samples_under_a_notch_filled_to_the_surface_are_reached_by_tunnels(
         return float(np.quantile(trimesh.proximity.closest_point(tm, sample)[1], 0.99))
 
     with_tunnels = p99(res.mesh)
+    assert "sealed_by_cut" not in res.stats  # carved and tunnelled: compared with the carved solid untunnelled
     monkeypatch.setattr(algorithm, "_tunnel", lambda *args: None)
-    without = mesh_cloud(pts)
+    without = mesh_cloud(pts, seal=False)  # (untunnelled, its points off would have the cut tried: another solid)
     assert point_mesh_distance(without.mesh, pts).max() > 0.005 * tm.scale  # what the tunnels are for
     assert with_tunnels <= p99(without.mesh) * 1.05
 
