@@ -545,7 +545,7 @@ def _tunnel(
     from scipy.spatial import cKDTree
 
     tri, n = an.tri, len(an.tri.coords)
-    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
+    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * _diagonal(tri)  # (normalised units)
     deep = functools.partial(_beyond, tri, reach=reach)
 
     targets, depth = deep(faces)
@@ -587,6 +587,11 @@ def _tunnel(
             break
         ball[stuck] = np.minimum(2 * ball[stuck], TUNNEL_BALL * TUNNEL_GROWTH)
     return None if dug is None else (dug[0], int((dug[0] != start).sum()), dug[1])
+
+
+def _diagonal(tri: Triangulation) -> float:
+    """The bounding-box diagonal of the samples, normalised units (the fidelity tolerance is a share of it)."""
+    return float(np.linalg.norm(np.ptp(tri.coords, axis=0)))
 
 
 def _beyond(tri: Triangulation, faces: np.ndarray, *, reach: float) -> tuple[np.ndarray, np.ndarray]:
@@ -637,7 +642,7 @@ def _dig_out(
     from printprep.analysis.deviation import point_mesh_distance
 
     tri, n = an.tri, len(an.tri.coords)
-    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))  # (normalised units)
+    reach = UNCOVER_FAR * FIDELITY_TOLERANCE * _diagonal(tri)  # (normalised units)
     surface = np.zeros(n, bool)
     surface[faces.ravel()] = True
     buried = np.flatnonzero(~surface)
@@ -703,7 +708,7 @@ def _rejoin(
     on_part[tri.simplices[mask & (labels == part)].ravel()] = True
     across = np.where(tri.neighbors >= 0, labels[np.maximum(tri.neighbors, 0)], -1)
     empty = ~mask & ~tri.flat & on_small[tri.simplices].any(axis=1)
-    tolerance = FIDELITY_TOLERANCE * float(np.linalg.norm(np.ptp(tri.coords, axis=0)))
+    tolerance = FIDELITY_TOLERANCE * _diagonal(tri)
 
     def kept(solid: np.ndarray, components: tuple[int, np.ndarray]) -> tuple[int, int]:  # (points on the surface, off it)
         faces = boundary_facets(tri, drop_small_regions(an.dual, solid, tri.size, min_region, components=components)[0])

@@ -176,8 +176,8 @@ def tunnels(
         across = nb[cand]
         row, col = np.nonzero((across >= 0) & (local[np.maximum(across, 0)] >= 0))
         to = local[across[row, col]]
-        # each step also costs its length, a little: no two paths tie, so the path is the same whatever the
-        # simplices' numbering (HXT, TetGen and Qhull number the same tetrahedra differently)
+        # each step also costs its length, a little: two paths to an end do not tie, so the path is the same whatever
+        # the simplices' numbering (HXT, TetGen and Qhull number the same tetrahedra differently); ends can (below)
         centre = x[corners].mean(axis=1)
         step = np.linalg.norm(centre[to] - centre[row], axis=1) / max(reach, 1e-300)
         graph = csr_matrix((np.where(outside, 1.0, detour)[to] + 1e-3 * step, (row, to)), shape=(len(cand), len(cand)))
